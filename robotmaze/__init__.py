@@ -1,0 +1,11 @@
+"""robotmaze: implicit vs explicit memory of a reservoir-driven robot in a MuJoCo 8-maze."""
+
+import os
+
+# Headless rendering; dm_control reads this when it is first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from robotmaze.task import load  # noqa: E402
+
+__all__ = ["load"]
+__version__ = "0.1.0"

@@ -1,0 +1,54 @@
+"""Differential-drive kinematics: a commanded heading becomes two wheel speeds.
+
+The study's controllers (the Braitenberg tutor, the ESN) output a heading, as in the
+paper's kinematic 2D world. On a wheeled robot that heading is tracked by turning at the
+rate that closes the heading error in one control step, while driving forward at the
+paper's constant 2 cm per step; the robot's wheel radius and track width come from its
+compiled model (`robot.RobotParams`), so every robot that follows the contract drives the
+same path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robotmaze.robot import RobotParams
+
+# The paper's constant speed: 2 units per step, 1 unit = 1 cm.
+SPEED_M_PER_STEP = 0.02
+# Fraction of the heading error closed per control step (1 = all of it).
+HEADING_GAIN = 1.0
+
+
+def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
+    """Wraps an angle [rad] to [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def wheel_speeds(
+    heading_command: float,
+    heading: float,
+    robot: RobotParams,
+    control_timestep: float,
+    speed: float = SPEED_M_PER_STEP,
+    gain: float = HEADING_GAIN,
+) -> np.ndarray:
+    """Wheel angular velocities [rad/s] that steer toward `heading_command`.
+
+    Args:
+      heading_command: the controller's heading [rad], wrapped or not.
+      heading: the robot's current heading [rad].
+      robot: supplies wheel radius, track width and the actuators' ctrlrange.
+      control_timestep: duration of one control step [s].
+      speed: forward distance per control step [m].
+      gain: fraction of the heading error (wrapped to [-pi, pi]) closed per step.
+
+    Returns:
+      (2,) [left, right] wheel speeds, clipped to the actuators' ctrlrange.
+    """
+    turn_rate = gain * float(wrap_angle(heading_command - heading)) / control_timestep
+    forward = speed / control_timestep
+    half_track = 0.5 * robot.track_width
+    wheels = np.array([forward - turn_rate * half_track, forward + turn_rate * half_track])
+    wheels /= robot.wheel_radius
+    return np.clip(wheels, robot.wheel_ctrlrange[:, 0], robot.wheel_ctrlrange[:, 1])

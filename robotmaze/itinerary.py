@@ -1,0 +1,130 @@
+"""Where the robot is in the figure-eight, what it decided, and what comes next.
+
+The itinerary turns positions into the study's discrete events: a *stem pass* when the
+robot leaves the central stem in +x, a *decision* when it then enters the top ("L", A)
+or the bottom ("R", B) loop. From a requested sequence of letters it also derives what
+the world shows the robot: which tutor walls are switched on, and which cue is lit.
+
+Tutor walls (REFERENCE.md): deep in a loop (past the loop zone's middle, the paper's
+y < 100 or y > 400) the walls switch for what comes next: the left one closes the
+straight path through the left intersection (so the robot turns into the stem), the
+right one closes the branch not requested next. For "RL" this is exactly the paper's
+alternating switch; for other sequences it counts decisions, as the reference code
+counts stem entries.
+
+Cues: [right_cue, left_cue], the requested next letter, lit while the robot is in the
+stem band (the stem zone's y range, across the whole maze width), off elsewhere.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from robotmaze.maze import TUTOR_WALLS, MazeLayout
+from robotmaze.trajectory import Event
+
+LEFT, RIGHT = "L", "R"
+_SPELLINGS = {"L": LEFT, "A": LEFT, "R": RIGHT, "B": RIGHT}
+
+
+def parse_sequence(sequence: str) -> str:
+    """Normalises a sequence of loop letters to L/R.
+
+    A = L = the top loop, B = R = the bottom loop; case is ignored.
+
+    Raises:
+      ValueError: on an empty string or any other letter.
+    """
+    letters = sequence.strip().upper()
+    bad = sorted({c for c in letters if c not in _SPELLINGS})
+    if not letters or bad:
+        what = f"has {', '.join(repr(c) for c in bad)}" if bad else "is empty"
+        raise ValueError(
+            f"sequence {sequence!r} {what}: use the letters L/R (or A/B), e.g. RL or AABB"
+        )
+    return "".join(_SPELLINGS[c] for c in letters)
+
+
+@dataclasses.dataclass
+class Itinerary:
+    """Tracks the robot through the maze zones against a requested sequence.
+
+    Attributes:
+      layout: the maze (its zones decide everything here).
+      sequence: requested loop letters, repeated forever (already parsed).
+      loop: the loop in progress ("L", "R"), or "" before the first decision.
+      decisions: letters decided so far.
+      events: stem passes and decisions, in order.
+    """
+
+    layout: MazeLayout
+    sequence: str = "RL"
+    loop: str = ""
+    decisions: list[str] = dataclasses.field(default_factory=list)
+    events: list[Event] = dataclasses.field(default_factory=list)
+    _in_stem: bool = False
+    _awaiting_decision: bool = False
+    _walls: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(4, dtype=bool))
+
+    def __post_init__(self) -> None:
+        self.sequence = parse_sequence(self.sequence)
+        self._set_right_wall()
+
+    @property
+    def requested(self) -> str:
+        """The letter the sequence asks for at the next decision."""
+        return self.sequence[len(self.decisions) % len(self.sequence)]
+
+    @property
+    def tutor_walls(self) -> np.ndarray:
+        """(4,) bool, which tutor walls are on, ordered as `maze.TUTOR_WALLS`."""
+        return self._walls.copy()
+
+    def cues(self, x: float, y: float) -> np.ndarray:
+        """(2,) [right_cue, left_cue] at position (x, y): the requested letter, in the band."""
+        _, ymin, _, ymax = self.layout.zones["stem"]
+        cue = np.zeros(2)
+        if ymin <= y <= ymax:
+            cue[0 if self.requested == RIGHT else 1] = 1.0
+        return cue
+
+    def update(self, step: int, x: float, y: float) -> list[Event]:
+        """Advances the itinerary to the robot's position after control step `step`.
+
+        Returns:
+          The events that happened at this step (also appended to `events`).
+        """
+        new: list[Event] = []
+        zones = self.layout.zones
+        in_stem = self.layout.zone_contains("stem", x, y)
+        if self._in_stem and not in_stem and x > zones["stem"][2]:
+            new.append(Event(step, "stem_pass"))
+            self._awaiting_decision = True
+        self._in_stem = in_stem
+
+        if self._awaiting_decision:
+            for letter, zone in ((LEFT, "top_loop"), (RIGHT, "bottom_loop")):
+                if self.layout.zone_contains(zone, x, y):
+                    self.decisions.append(letter)
+                    self.loop = letter
+                    self._awaiting_decision = False
+                    new.append(Event(step, "decision", letter))
+
+        deep_top = y > _middle(zones["top_loop"])
+        deep_bottom = y < _middle(zones["bottom_loop"])
+        if (self.loop == LEFT and deep_top) or (self.loop == RIGHT and deep_bottom):
+            self._walls[TUTOR_WALLS.index("tutor_left_up")] = self.loop == RIGHT
+            self._walls[TUTOR_WALLS.index("tutor_left_down")] = self.loop == LEFT
+            self._set_right_wall()
+        self.events.extend(new)
+        return new
+
+    def _set_right_wall(self) -> None:
+        self._walls[TUTOR_WALLS.index("tutor_right_down")] = self.requested == LEFT
+        self._walls[TUTOR_WALLS.index("tutor_right_up")] = self.requested == RIGHT
+
+
+def _middle(zone: tuple[float, float, float, float]) -> float:
+    return 0.5 * (zone[1] + zone[3])

@@ -1,0 +1,124 @@
+"""The 8-maze as 2D geometry, read from the compiled arena.
+
+The arena MJCF (`models/arenas/eight_maze.xml`) is the single source of truth; this
+module turns its wall boxes, tutor-wall boxes and zone sites into plain 2D shapes that
+the tutor's own ray casts, the zone logic and the Rerun map use.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+# Tutor-wall names in the arena, in the order of `Trajectory.tutor_walls` columns.
+TUTOR_WALLS = ("tutor_left_up", "tutor_left_down", "tutor_right_down", "tutor_right_up")
+# Zone sites in the arena (box sites; footprint = pos +- size in x and y).
+# Geom group of the maze walls (see models/arenas/eight_maze.xml).
+WALL_GROUP = 1
+ZONES = ("stem", "top_loop", "bottom_loop", "left_intersection", "right_intersection")
+
+
+@dataclasses.dataclass(frozen=True)
+class MazeLayout:
+    """The maze seen from above, in metres (world frame).
+
+    Attributes:
+      walls: (W, 4, 2) corners of each wall box footprint, counter-clockwise.
+      tutor_walls: (4, 2, 2) the tutor-wall segments (start, end), ordered as
+        `TUTOR_WALLS`.
+      zones: zone name -> (xmin, ymin, xmax, ymax).
+      size: (width, height) of the area the zones cover [m].
+    """
+
+    walls: np.ndarray
+    tutor_walls: np.ndarray
+    zones: dict[str, tuple[float, float, float, float]]
+    size: tuple[float, float]
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel) -> MazeLayout:
+        """Reads the layout from a compiled model that contains the arena at its root.
+
+        Walls are the box geoms of group `WALL_GROUP`; tutor walls and zones are found
+        by name. World-body geoms are static, so their model pose is their world pose.
+        """
+        walls = []
+        for g in range(model.ngeom):
+            is_box = model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+            if is_box and model.geom_group[g] == WALL_GROUP and model.geom_bodyid[g] == 0:
+                walls.append(_box_footprint(model, g))
+        segments = []
+        for name in TUTOR_WALLS:
+            g = _id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+            center, axes = model.geom_pos[g, :2], _rotation(model.geom_quat[g])[:2, :2]
+            half = model.geom_size[g, 0] * axes[:, 0]
+            segments.append([center - half, center + half])
+        zones = {}
+        for name in ZONES:
+            s = _id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+            (x, y), (hx, hy) = model.site_pos[s, :2], model.site_size[s, :2]
+            zones[name] = (float(x - hx), float(y - hy), float(x + hx), float(y + hy))
+        xmin = min(z[0] for z in zones.values())
+        ymin = min(z[1] for z in zones.values())
+        xmax = max(z[2] for z in zones.values())
+        ymax = max(z[3] for z in zones.values())
+        return cls(
+            walls=np.array(walls),
+            tutor_walls=np.array(segments),
+            zones=zones,
+            size=(xmax - xmin, ymax - ymin),
+        )
+
+    def zone_contains(self, name: str, x: float, y: float) -> bool:
+        """Whether the point (x, y) lies in the named zone (borders included)."""
+        xmin, ymin, xmax, ymax = self.zones[name]
+        return xmin <= x <= xmax and ymin <= y <= ymax
+
+
+def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    index = mujoco.mj_name2id(model, kind, name)
+    if index < 0:
+        raise ValueError(f"the arena has no {kind.name[6:].lower()} named '{name}'")
+    return index
+
+
+def _rotation(quat: np.ndarray) -> np.ndarray:
+    matrix = np.zeros(9)
+    mujoco.mju_quat2Mat(matrix, quat)
+    return matrix.reshape(3, 3)
+
+
+def _box_footprint(model: mujoco.MjModel, g: int) -> np.ndarray:
+    center, axes = model.geom_pos[g, :2], _rotation(model.geom_quat[g])[:2, :2]
+    hx, hy = model.geom_size[g, :2]
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
+    return center + (signs * [hx, hy]) @ axes.T
+
+
+def ray_segment_distances(
+    origins: np.ndarray, directions: np.ndarray, segments: np.ndarray
+) -> np.ndarray:
+    """Distance along each 2D ray to the nearest segment it hits.
+
+    Args:
+      origins: (N, 2) ray starts [m].
+      directions: (N, 2) unit ray directions.
+      segments: (K, 2, 2) segment end points [m]; K may be 0.
+
+    Returns:
+      (N,) distances [m]; inf where a ray hits no segment.
+    """
+    if len(segments) == 0:
+        return np.full(len(origins), np.inf)
+    a, b = segments[:, 0], segments[:, 1]  # (K, 2)
+    edge = b - a
+    offset = a[None] - origins[:, None]  # (N, K, 2)
+    d = directions[:, None]  # (N, 1, 2)
+    denom = d[..., 0] * edge[None, :, 1] - d[..., 1] * edge[None, :, 0]  # cross(d, edge)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (offset[..., 0] * edge[None, :, 1] - offset[..., 1] * edge[None, :, 0]) / denom
+        u = (offset[..., 0] * d[..., 1] - offset[..., 1] * d[..., 0]) / denom
+    hit = (np.abs(denom) > 1e-12) & (t >= 0) & (u >= 0) & (u <= 1)
+    return np.where(hit, t, np.inf).min(axis=1)

@@ -1,0 +1,201 @@
+"""Robot files: find them, check them against the robot contract, read their parameters.
+
+The contract (models/robots/README.md) is what makes robots swappable: a file that
+passes `check_robot` works with the task, the tutor and the ESN without a code change,
+because everything they need (wheel radius, track width, sensor angles and ranges) is
+read here from the compiled model, never from a side table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+ROBOTS_DIR = MODELS_DIR / "robots"
+DEFAULT_ROBOT = "reference"
+
+CHASSIS = "chassis"
+WHEEL_ACTUATORS = ("left_wheel", "right_wheel")
+NUM_RANGEFINDERS = 8
+_WHEEL_GEOM_TYPES = (int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_SPHERE))
+
+
+class RobotContractError(ValueError):
+    """A robot file that cannot be used: missing, broken, or breaking the contract."""
+
+
+def shipped_robots() -> dict[str, Path]:
+    """Name -> path of every robot file in models/robots/."""
+    return {p.stem: p for p in sorted(ROBOTS_DIR.glob("*.xml"))}
+
+
+def resolve(robot: str | os.PathLike | None) -> Path:
+    """Turns a robot argument (None, a shipped robot's name, or a path) into a file path.
+
+    Raises:
+      RobotContractError: when the name is unknown or the file does not exist.
+    """
+    if robot is None:
+        robot = DEFAULT_ROBOT
+    shipped = shipped_robots()
+    if isinstance(robot, str) and robot in shipped:
+        return shipped[robot]
+    path = Path(robot)
+    if not path.is_file():
+        names = ", ".join(shipped)
+        raise RobotContractError(
+            f"robot file not found: {path} (give a path to an MJCF file or one of: {names})"
+        )
+    return path
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotParams:
+    """What the controllers need to know about a robot, read from its compiled model.
+
+    Attributes:
+      name: the MJCF model name (also its namespace once attached to the arena).
+      path: the robot file.
+      wheel_radius: driven-wheel radius [m] (mean of the two wheels).
+      track_width: distance between the two driven wheels' centres [m].
+      mass: total mass of the robot [kg].
+      sensor_angles: (8,) direction of each rangefinder in the chassis frame [rad],
+        measured from the chassis +x axis, counter-clockwise positive.
+      sensor_cutoffs: (8,) range of each rangefinder [m].
+      sensor_heights: (8,) mounting height above the floor [m].
+      wheel_ctrlrange: (2, 2) [low, high] wheel angular velocity command [rad/s], left
+        then right.
+    """
+
+    name: str
+    path: Path
+    wheel_radius: float
+    track_width: float
+    mass: float
+    sensor_angles: np.ndarray
+    sensor_cutoffs: np.ndarray
+    sensor_heights: np.ndarray
+    wheel_ctrlrange: np.ndarray
+
+
+def _fail(path: Path, message: str) -> RobotContractError:
+    return RobotContractError(f"robot file {path}: {message}")
+
+
+def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, index: int) -> str:
+    return mujoco.mj_id2name(model, obj, index) or f"#{index}"
+
+
+def _compile(path: Path) -> mujoco.MjModel:
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as error:  # MuJoCo reports XML and compile errors as ValueError.
+        first_line = str(error).strip().splitlines()[0] if str(error).strip() else "error"
+        raise _fail(path, f"does not compile as MJCF: {first_line}") from None
+
+
+def check_robot(robot: str | os.PathLike | None) -> RobotParams:
+    """Checks a robot file against the contract and reads its parameters.
+
+    Args:
+      robot: a shipped robot's name, a path to an MJCF file, or None for the default.
+
+    Returns:
+      The robot's parameters, read from the file compiled on its own.
+
+    Raises:
+      RobotContractError: with one line naming the first thing that is wrong.
+    """
+    path = resolve(robot)
+    model = _compile(path)
+
+    free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+    if free:
+        joint = _name(model, mujoco.mjtObj.mjOBJ_JOINT, free[0])
+        raise _fail(path, f"has a free joint ({joint}); remove it, the arena adds one")
+
+    roots = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
+    root_names = [_name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in roots]
+    if root_names != [CHASSIS]:
+        raise _fail(
+            path, f"needs exactly one top-level body named '{CHASSIS}', found {root_names}"
+        )
+    chassis = roots[0]
+
+    radii, wheel_pos = [], []
+    for actuator_name in WHEEL_ACTUATORS:
+        actuator = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name)
+        if actuator < 0:
+            raise _fail(path, f"has no actuator named '{actuator_name}'")
+        is_velocity = (
+            model.actuator_gaintype[actuator] == mujoco.mjtGain.mjGAIN_FIXED
+            and model.actuator_biastype[actuator] == mujoco.mjtBias.mjBIAS_AFFINE
+            and model.actuator_biasprm[actuator, 1] == 0
+            and model.actuator_biasprm[actuator, 2] < 0
+        )
+        if not is_velocity:
+            raise _fail(path, f"actuator '{actuator_name}' is not a <velocity> actuator")
+        joint = model.actuator_trnid[actuator, 0]
+        if (
+            model.actuator_trntype[actuator] != mujoco.mjtTrn.mjTRN_JOINT
+            or model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_HINGE
+        ):
+            raise _fail(path, f"actuator '{actuator_name}' must drive a hinge joint")
+        if not model.actuator_ctrllimited[actuator]:
+            raise _fail(path, f"actuator '{actuator_name}' needs a ctrlrange [rad/s]")
+        wheel = model.jnt_bodyid[joint]
+        if model.body_parentid[wheel] != chassis:
+            raise _fail(path, f"wheel of '{actuator_name}' must be a child body of '{CHASSIS}'")
+        geoms = [
+            g
+            for g in range(model.body_geomadr[wheel], model.body_geomadr[wheel] + model.body_geomnum[wheel])
+            if int(model.geom_type[g]) in _WHEEL_GEOM_TYPES
+            and model.geom_contype[g] | model.geom_conaffinity[g]
+        ]
+        if not geoms:
+            raise _fail(path, f"wheel of '{actuator_name}' has no colliding cylinder or sphere")
+        radii.append(float(model.geom_size[geoms[0], 0]))
+        wheel_pos.append(model.body_pos[wheel].copy())
+
+    rangefinders = [
+        s for s in range(model.nsensor) if model.sensor_type[s] == mujoco.mjtSensor.mjSENS_RANGEFINDER
+    ]
+    if len(rangefinders) != NUM_RANGEFINDERS:
+        raise _fail(path, f"needs {NUM_RANGEFINDERS} rangefinders, found {len(rangefinders)}")
+    angles, heights = [], []
+    for sensor in rangefinders:
+        sensor_name = _name(model, mujoco.mjtObj.mjOBJ_SENSOR, sensor)
+        if model.sensor_objtype[sensor] != mujoco.mjtObj.mjOBJ_SITE:
+            raise _fail(path, f"rangefinder '{sensor_name}' must be attached to a site")
+        site = model.sensor_objid[sensor]
+        if model.site_bodyid[site] != chassis:
+            raise _fail(path, f"rangefinder '{sensor_name}' must sit on the '{CHASSIS}' body")
+        if model.sensor_cutoff[sensor] <= 0:
+            raise _fail(path, f"rangefinder '{sensor_name}' needs a positive cutoff [m]")
+        rotation = np.zeros(9)
+        mujoco.mju_quat2Mat(rotation, model.site_quat[site])
+        ray = rotation.reshape(3, 3)[:, 2]  # Rangefinders look along the site's +z axis.
+        if abs(ray[2]) > 0.5:
+            raise _fail(path, f"rangefinder '{sensor_name}' must look sideways, not up or down")
+        angles.append(float(np.arctan2(ray[1], ray[0])))
+        heights.append(float(model.site_pos[site, 2]))
+    if np.any(np.diff(angles) <= 0):
+        raise _fail(path, "rangefinders must be ordered from the rightmost to the leftmost")
+
+    actuators = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in WHEEL_ACTUATORS]
+    return RobotParams(
+        name=model.names.split(b"\0", 1)[0].decode() or path.stem,
+        path=path,
+        wheel_radius=float(np.mean(radii)),
+        track_width=float(np.linalg.norm(wheel_pos[0] - wheel_pos[1])),
+        mass=float(model.body_subtreemass[chassis]),
+        sensor_angles=np.array(angles),
+        sensor_cutoffs=model.sensor_cutoff[rangefinders].copy(),
+        sensor_heights=np.array(heights),
+        wheel_ctrlrange=model.actuator_ctrlrange[actuators].copy(),
+    )

@@ -1,0 +1,307 @@
+"""The dm-control task: a robot in the 8-maze, tutor walls and cues driven by an itinerary.
+
+Composition follows dm_control's locomotion tasks: the arena MJCF is the root, the robot
+file is attached to it at the arena's `start` site, and the task adds the free joint
+(`arena.attach(robot).add('freejoint')`). The environment is a
+`dm_control.rl.control.Environment` around a `base.Task` (about twice as fast here as
+composer).
+
+Observations (an OrderedDict, one control step = `CONTROL_TIMESTEP_S`):
+  ranges        (8,) sensor values in [0, 1], 1 = nothing within range; the true
+                sensors, which never see tutor walls.
+  tutor_ranges  (8,) the same rays when the switched-on tutor walls are added (what the
+                tutor steers by); equal to `ranges` when tutor walls are off.
+  pose          (3,) x [m], y [m], unwrapped heading [rad].
+  cues          (2,) [right_cue, left_cue], 0 when cues are off.
+  wheel_speeds  (2,) measured left, right wheel angular velocity [rad/s].
+Action: (2,) left and right wheel angular velocity commands [rad/s], bounded by the
+actuators' ctrlrange.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import os
+
+import mujoco
+import numpy as np
+from dm_control import mjcf
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_env import specs
+
+from robotmaze.drive import wrap_angle
+from robotmaze.itinerary import Itinerary
+from robotmaze.maze import WALL_GROUP, MazeLayout, ray_segment_distances
+from robotmaze.robot import CHASSIS, MODELS_DIR, WHEEL_ACTUATORS, RobotParams, check_robot
+from robotmaze.trajectory import Event
+
+ARENA_PATH = MODELS_DIR / "arenas" / "eight_maze.xml"
+
+PHYSICS_TIMESTEP_S = 0.005  # 200 Hz, as set in the arena file.
+CONTROL_TIMESTEP_S = 0.05  # 20 Hz: one study step, 2 cm at the paper's speed.
+DEFAULT_TIME_LIMIT_S = 1000.0  # 20,000 control steps.
+
+
+@dataclasses.dataclass(frozen=True)
+class Wiring:
+    """Indices of what the task reads in the composed model."""
+
+    sensor_adr: np.ndarray  # (8,) sensordata address of each rangefinder.
+    cutoffs: np.ndarray  # (8,) rangefinder cutoffs [m].
+    sites: np.ndarray  # (8,) rangefinder site ids.
+    chassis: int  # chassis body id.
+    free_qpos: int  # qpos address of the free joint.
+    wheel_qvel: np.ndarray  # (2,) qvel addresses of the wheel joints.
+    actuators: np.ndarray  # (2,) left, right actuator ids.
+    robot_geom: np.ndarray  # (ngeom,) bool: geom belongs to the robot.
+    wall_geom: np.ndarray  # (ngeom,) bool: geom is a maze wall.
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel, namespace: str) -> Wiring:
+        """Finds the robot (attached under `namespace`) and the walls in `model`."""
+
+        def find(kind: mujoco.mjtObj, name: str) -> int:
+            return mujoco.mj_name2id(model, kind, f"{namespace}/{name}")
+
+        chassis = find(mujoco.mjtObj.mjOBJ_BODY, CHASSIS)
+        rangefinders = np.flatnonzero(model.sensor_type == mujoco.mjtSensor.mjSENS_RANGEFINDER)
+        actuators = np.array([find(mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in WHEEL_ACTUATORS])
+        wheel_joints = model.actuator_trnid[actuators, 0]
+        # The free joint sits on the attachment frame, the chassis' root body.
+        root = model.body_rootid[chassis]
+        free_joint = int(model.body_jntadr[root])
+        robot_body = model.body_rootid == root
+        return cls(
+            sensor_adr=model.sensor_adr[rangefinders].copy(),
+            cutoffs=model.sensor_cutoff[rangefinders].copy(),
+            sites=model.sensor_objid[rangefinders].copy(),
+            chassis=chassis,
+            free_qpos=int(model.jnt_qposadr[free_joint]),
+            wheel_qvel=model.jnt_dofadr[wheel_joints].copy(),
+            actuators=actuators,
+            robot_geom=robot_body[model.geom_bodyid],
+            wall_geom=(model.geom_group == WALL_GROUP)
+            & (model.geom_bodyid == 0)
+            & (model.geom_contype | model.geom_conaffinity > 0),
+        )
+
+
+class Physics(mjcf.Physics):
+    """Physics of the composed maze with accessors for the robot (see `bind`)."""
+
+    wiring: Wiring
+
+    def bind(self, wiring: Wiring) -> Physics:
+        """Tells the accessors where the robot is; returns self."""
+        self.wiring = wiring
+        return self
+
+    # Accessors.
+
+    def range_distances(self) -> np.ndarray:
+        """(8,) distance to the nearest wall along each ray [m], cutoff if none in range."""
+        raw = self.data.sensordata[self.wiring.sensor_adr]
+        return np.where(raw < 0, self.wiring.cutoffs, np.minimum(raw, self.wiring.cutoffs))
+
+    def rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """World xy origins (8, 2) and unit xy directions (8, 2) of the rangefinder rays."""
+        sites = self.wiring.sites
+        directions = self.data.site_xmat[sites].reshape(-1, 3, 3)[:, :2, 2]
+        directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        return self.data.site_xpos[sites, :2].copy(), directions
+
+    def yaw(self) -> float:
+        """Chassis heading in [-pi, pi] [rad]."""
+        xmat = self.data.xmat[self.wiring.chassis]
+        return float(np.arctan2(xmat[3], xmat[0]))
+
+    def position(self) -> np.ndarray:
+        """Chassis xy [m]."""
+        return self.data.xpos[self.wiring.chassis, :2].copy()
+
+    def wheel_speeds(self) -> np.ndarray:
+        """(2,) left, right wheel angular velocity [rad/s]."""
+        return self.data.qvel[self.wiring.wheel_qvel].copy()
+
+    def touching_wall(self) -> bool:
+        """Whether any robot geom is in contact with a maze wall."""
+        ncon = self.data.ncon
+        if ncon == 0:
+            return False
+        pairs = self.data.contact.geom[:ncon]
+        wall, robot = self.wiring.wall_geom, self.wiring.robot_geom
+        hits = (wall[pairs[:, 0]] & robot[pairs[:, 1]]) | (wall[pairs[:, 1]] & robot[pairs[:, 0]])
+        return bool(hits.any())
+
+    def set_pose(self, x: float, y: float, heading: float) -> None:
+        """Places the robot on the floor at (x, y) facing `heading`, at rest."""
+        adr = self.wiring.free_qpos
+        self.data.qpos[adr : adr + 2] = x, y
+        self.data.qpos[adr + 2] = 0.0
+        self.data.qpos[adr + 3 : adr + 7] = np.cos(heading / 2), 0, 0, np.sin(heading / 2)
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model.ptr, self.data.ptr)
+
+
+class EightMaze(base.Task):
+    """Drive the figure-eight; the world shows tutor walls and cues for a sequence.
+
+    There is no reward (the study imitates, it does not reinforce): `get_reward` is 0.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        layout: MazeLayout,
+        *,
+        tutor_walls: bool = False,
+        cues: bool = False,
+        sequence: str = "RL",
+        start: tuple[float, float, float] | None = None,
+        random: int | np.random.RandomState | None = None,
+    ) -> None:
+        """Args:
+          robot: the robot's parameters (from `robot.check_robot`).
+          layout: the maze geometry.
+          tutor_walls: switch tutor walls on for the requested sequence (the tutor sees
+            them through `tutor_ranges`; the true `ranges` never do).
+          cues: light the cue of the requested next loop in the stem band.
+          sequence: requested loop letters, repeated (L/R or A/B).
+          start: start pose (x [m], y [m], heading [rad]); default the arena's `start` site
+            heading +x.
+          random: seed or RandomState for everything random in the task.
+        """
+        super().__init__(random=random)
+        self.robot = robot
+        self.layout = layout
+        self.use_tutor_walls = tutor_walls
+        self.use_cues = cues
+        self.sequence = sequence
+        self.start = start
+        self.itinerary = Itinerary(layout, sequence)
+        self.step_count = 0
+        self.collided = False
+        self._heading = 0.0
+        self._yaw = 0.0
+
+    # Task methods.
+
+    def initialize_episode(self, physics: Physics) -> None:
+        start = self.start
+        if start is None:
+            site = physics.model.name2id("start", "site")
+            x, y = physics.model.site_pos[site, :2]
+            start = (float(x), float(y), 0.0)
+        physics.set_pose(*start)
+        self.itinerary = Itinerary(self.layout, self.sequence)
+        self._heading = self._yaw = float(start[2])
+        self.step_count = -1  # after_step below advances it to 0 (the initial state).
+        super().initialize_episode(physics)
+
+    def action_spec(self, physics: Physics) -> specs.BoundedArray:
+        ctrlrange = physics.model.actuator_ctrlrange[physics.wiring.actuators]
+        return specs.BoundedArray(
+            shape=(2,),
+            dtype=np.float64,
+            minimum=ctrlrange[:, 0],
+            maximum=ctrlrange[:, 1],
+            name="\t".join(WHEEL_ACTUATORS),
+        )
+
+    def before_step(self, action: np.ndarray, physics: Physics) -> None:
+        physics.data.ctrl[physics.wiring.actuators] = action
+
+    def after_step(self, physics: Physics) -> None:
+        self.step_count += 1
+        yaw = physics.yaw()
+        self._heading += float(wrap_angle(yaw - self._yaw))
+        self._yaw = yaw
+        self.collided = physics.touching_wall()
+        x, y = physics.position()
+        self.itinerary.update(self.step_count, float(x), float(y))
+        super().after_step(physics)
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        distances = physics.range_distances()
+        cutoffs = physics.wiring.cutoffs
+        tutor = distances
+        walls = self.tutor_walls()
+        if walls.any():
+            origins, directions = physics.rays()
+            extra = ray_segment_distances(origins, directions, self.layout.tutor_walls[walls])
+            tutor = np.minimum(distances, extra)
+        x, y = physics.position()
+        cues = self.itinerary.cues(x, y) if self.use_cues else np.zeros(2)
+        return collections.OrderedDict(
+            ranges=distances / cutoffs,
+            tutor_ranges=tutor / cutoffs,
+            pose=np.array([x, y, self._heading]),
+            cues=cues,
+            wheel_speeds=physics.wheel_speeds(),
+        )
+
+    def get_reward(self, physics: Physics) -> float:
+        return 0.0
+
+    # Study state.
+
+    def tutor_walls(self) -> np.ndarray:
+        """(4,) bool: which tutor walls are on now (all off without tutor walls)."""
+        if not self.use_tutor_walls:
+            return np.zeros(len(self.layout.tutor_walls), dtype=bool)
+        return self.itinerary.tutor_walls
+
+    def events(self) -> list[Event]:
+        """Stem passes and decisions so far this episode."""
+        return self.itinerary.events
+
+
+def compose(robot: RobotParams) -> tuple[mjcf.RootElement, str]:
+    """The arena with the robot attached at `start` on a free joint.
+
+    Returns:
+      The composed MJCF model and the robot's namespace in it.
+    """
+    arena = mjcf.from_path(str(ARENA_PATH))
+    robot_model = mjcf.from_path(str(robot.path))
+    start = arena.find("site", "start")
+    frame = arena.attach(robot_model)
+    frame.pos = start.pos
+    frame.add("freejoint")
+    return arena, robot_model.model
+
+
+def load(
+    robot: str | os.PathLike | None = None,
+    *,
+    seed: int | None = None,
+    time_limit: float = DEFAULT_TIME_LIMIT_S,
+    **task_options,
+) -> control.Environment:
+    """Builds the 8-maze environment.
+
+    Args:
+      robot: a shipped robot's name (see `robot.shipped_robots`), a path to a robot MJCF
+        file that follows the contract, or None for the reference robot.
+      seed: seeds every random choice of the task.
+      time_limit: episode length [s] (one control step is `CONTROL_TIMESTEP_S`).
+      **task_options: passed to `EightMaze` (tutor_walls, cues, sequence, start).
+
+    Returns:
+      A `dm_control.rl.control.Environment`; its `.task` is the `EightMaze`.
+
+    Raises:
+      RobotContractError: when the robot file is missing or breaks the contract.
+      ValueError: on a bad task option (for example an invalid sequence).
+    """
+    params = check_robot(robot)
+    arena, namespace = compose(params)
+    physics = Physics.from_mjcf_model(arena)
+    physics.bind(Wiring.from_model(physics.model.ptr, namespace))
+    layout = MazeLayout.from_model(physics.model.ptr)
+    task = EightMaze(params, layout, random=seed, **task_options)
+    return control.Environment(
+        physics, task, time_limit=time_limit, control_timestep=CONTROL_TIMESTEP_S
+    )

@@ -1,0 +1,102 @@
+"""What a rollout leaves behind: one array per quantity, one row per control step.
+
+A `Trajectory` is the hand-off between the simulation loop (`rollout.py`), the summary
+(decisions, collisions) and the Rerun recording (`recording.py`). Arrays are filled
+in place during the rollout and logged in columns afterwards, never per step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+NUM_SENSORS = 8
+
+
+@dataclasses.dataclass(frozen=True)
+class Event:
+    """A discrete moment on the `step` timeline.
+
+    Attributes:
+      step: control step at which it happened.
+      kind: "stem_pass" (the robot left the stem zone in +x) or "decision" (the robot
+        committed to a loop at the right-hand intersection).
+      label: for decisions the loop letter, "L" (top loop) or "R" (bottom loop);
+        empty for stem passes.
+    """
+
+    step: int
+    kind: str
+    label: str = ""
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """Per-control-step record of one rollout (T steps, 8 sensors).
+
+    Attributes:
+      pose: (T, 3) x [m], y [m], unwrapped heading [rad] after the step.
+      ranges: (T, 8) observed sensor values in [0, 1] (1 = nothing within range),
+        without tutor walls; sensor order -70 .. +70 degrees.
+      ray_origins: (T, 8, 2) world xy of each rangefinder site [m].
+      ray_ends: (T, 8, 2) world xy where each ray stops: the hit point, or the end of
+        its range when nothing is hit [m].
+      wheel_commands: (T, 2) left, right wheel angular velocity commands [rad/s].
+      heading_command: (T,) the controller's commanded heading, unwrapped [rad].
+      collisions: (T,) True where the robot touched a maze wall during that step.
+      tutor_walls: (T, 4) True where each tutor wall was switched on.
+      cues: (T, 2) [right_cue, left_cue] as observed.
+      events: stem passes and decisions in step order.
+      series: extra named scalar series of length T (for example "esn/output"),
+        logged under their names.
+    """
+
+    pose: np.ndarray
+    ranges: np.ndarray
+    ray_origins: np.ndarray
+    ray_ends: np.ndarray
+    wheel_commands: np.ndarray
+    heading_command: np.ndarray
+    collisions: np.ndarray
+    tutor_walls: np.ndarray
+    cues: np.ndarray
+    events: list[Event] = dataclasses.field(default_factory=list)
+    series: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+
+    @classmethod
+    def empty(cls, steps: int, num_tutor_walls: int = 4) -> Trajectory:
+        """Allocates a trajectory of `steps` rows, filled with zeros."""
+        return cls(
+            pose=np.zeros((steps, 3)),
+            ranges=np.zeros((steps, NUM_SENSORS)),
+            ray_origins=np.zeros((steps, NUM_SENSORS, 2)),
+            ray_ends=np.zeros((steps, NUM_SENSORS, 2)),
+            wheel_commands=np.zeros((steps, 2)),
+            heading_command=np.zeros(steps),
+            collisions=np.zeros(steps, dtype=bool),
+            tutor_walls=np.zeros((steps, num_tutor_walls), dtype=bool),
+            cues=np.zeros((steps, 2)),
+        )
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps recorded."""
+        return int(self.pose.shape[0])
+
+    def decisions(self) -> str:
+        """The loop letters in the order they were taken, e.g. "RLRL"."""
+        return "".join(e.label for e in self.events if e.kind == "decision")
+
+    def truncated(self, steps: int) -> Trajectory:
+        """The first `steps` rows (events after them dropped)."""
+        cut = {
+            f.name: getattr(self, f.name)[:steps]
+            for f in dataclasses.fields(self)
+            if isinstance(getattr(self, f.name), np.ndarray)
+        }
+        return Trajectory(
+            **cut,
+            events=[e for e in self.events if e.step < steps],
+            series={k: v[:steps] for k, v in self.series.items()},
+        )
