@@ -5,7 +5,7 @@ import os
 # Headless rendering; dm_control reads this when it is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from robotmaze.task import load  # noqa: E402
+from robotmaze.task import load
 
 __all__ = ["load"]
 __version__ = "0.1.0"

@@ -22,6 +22,7 @@ import dataclasses
 
 import numpy as np
 
+from robotmaze.errors import UsageError
 from robotmaze.maze import TUTOR_WALLS, MazeLayout
 from robotmaze.trajectory import Event
 
@@ -35,13 +36,13 @@ def parse_sequence(sequence: str) -> str:
     A = L = the top loop, B = R = the bottom loop; case is ignored.
 
     Raises:
-      ValueError: on an empty string or any other letter.
+      UsageError: on an empty string or any other letter.
     """
     letters = sequence.strip().upper()
     bad = sorted({c for c in letters if c not in _SPELLINGS})
     if not letters or bad:
         what = f"has {', '.join(repr(c) for c in bad)}" if bad else "is empty"
-        raise ValueError(
+        raise UsageError(
             f"sequence {sequence!r} {what}: use the letters L/R (or A/B), e.g. RL or AABB"
         )
     return "".join(_SPELLINGS[c] for c in letters)
@@ -56,6 +57,7 @@ class Itinerary:
       sequence: requested loop letters, repeated forever (already parsed).
       loop: the loop in progress ("L", "R"), or "" before the first decision.
       decisions: letters decided so far.
+      completed: letters of the loops completed so far (decided, then back in the stem).
       events: stem passes and decisions, in order.
     """
 
@@ -63,6 +65,7 @@ class Itinerary:
     sequence: str = "RL"
     loop: str = ""
     decisions: list[str] = dataclasses.field(default_factory=list)
+    completed: list[str] = dataclasses.field(default_factory=list)
     events: list[Event] = dataclasses.field(default_factory=list)
     _in_stem: bool = False
     _awaiting_decision: bool = False
@@ -99,6 +102,8 @@ class Itinerary:
         new: list[Event] = []
         zones = self.layout.zones
         in_stem = self.layout.zone_contains("stem", x, y)
+        if in_stem and not self._in_stem and len(self.completed) < len(self.decisions):
+            self.completed.append(self.decisions[-1])
         if self._in_stem and not in_stem and x > zones["stem"][2]:
             new.append(Event(step, "stem_pass"))
             self._awaiting_decision = True

@@ -12,6 +12,8 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from robotmaze.geometry import rotation_matrix
+
 # Tutor-wall names in the arena, in the order of `Trajectory.tutor_walls` columns.
 TUTOR_WALLS = ("tutor_left_up", "tutor_left_down", "tutor_right_down", "tutor_right_up")
 # Zone sites in the arena (box sites; footprint = pos +- size in x and y).
@@ -52,7 +54,7 @@ class MazeLayout:
         segments = []
         for name in TUTOR_WALLS:
             g = _id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-            center, axes = model.geom_pos[g, :2], _rotation(model.geom_quat[g])[:2, :2]
+            center, axes = model.geom_pos[g, :2], rotation_matrix(model.geom_quat[g])[:2, :2]
             half = model.geom_size[g, 0] * axes[:, 0]
             segments.append([center - half, center + half])
         zones = {}
@@ -84,41 +86,8 @@ def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     return index
 
 
-def _rotation(quat: np.ndarray) -> np.ndarray:
-    matrix = np.zeros(9)
-    mujoco.mju_quat2Mat(matrix, quat)
-    return matrix.reshape(3, 3)
-
-
 def _box_footprint(model: mujoco.MjModel, g: int) -> np.ndarray:
-    center, axes = model.geom_pos[g, :2], _rotation(model.geom_quat[g])[:2, :2]
+    center, axes = model.geom_pos[g, :2], rotation_matrix(model.geom_quat[g])[:2, :2]
     hx, hy = model.geom_size[g, :2]
     signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
     return center + (signs * [hx, hy]) @ axes.T
-
-
-def ray_segment_distances(
-    origins: np.ndarray, directions: np.ndarray, segments: np.ndarray
-) -> np.ndarray:
-    """Distance along each 2D ray to the nearest segment it hits.
-
-    Args:
-      origins: (N, 2) ray starts [m].
-      directions: (N, 2) unit ray directions.
-      segments: (K, 2, 2) segment end points [m]; K may be 0.
-
-    Returns:
-      (N,) distances [m]; inf where a ray hits no segment.
-    """
-    if len(segments) == 0:
-        return np.full(len(origins), np.inf)
-    a, b = segments[:, 0], segments[:, 1]  # (K, 2)
-    edge = b - a
-    offset = a[None] - origins[:, None]  # (N, K, 2)
-    d = directions[:, None]  # (N, 1, 2)
-    denom = d[..., 0] * edge[None, :, 1] - d[..., 1] * edge[None, :, 0]  # cross(d, edge)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (offset[..., 0] * edge[None, :, 1] - offset[..., 1] * edge[None, :, 0]) / denom
-        u = (offset[..., 0] * d[..., 1] - offset[..., 1] * d[..., 0]) / denom
-    hit = (np.abs(denom) > 1e-12) & (t >= 0) & (u >= 0) & (u <= 1)
-    return np.where(hit, t, np.inf).min(axis=1)

@@ -15,6 +15,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from robotmaze.errors import UsageError, first_line
+from robotmaze.geometry import rotation_matrix
+
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 ROBOTS_DIR = MODELS_DIR / "robots"
 DEFAULT_ROBOT = "reference"
@@ -22,10 +25,12 @@ DEFAULT_ROBOT = "reference"
 CHASSIS = "chassis"
 WHEEL_ACTUATORS = ("left_wheel", "right_wheel")
 NUM_RANGEFINDERS = 8
+# cos(45 deg): how closely wheel axes and rays must follow their nominal directions.
+_MIN_AXIS_ALIGNMENT = 0.7
 _WHEEL_GEOM_TYPES = (int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_SPHERE))
 
 
-class RobotContractError(ValueError):
+class RobotContractError(UsageError):
     """A robot file that cannot be used: missing, broken, or breaking the contract."""
 
 
@@ -95,8 +100,7 @@ def _compile(path: Path) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as error:  # MuJoCo reports XML and compile errors as ValueError.
-        first_line = str(error).strip().splitlines()[0] if str(error).strip() else "error"
-        raise _fail(path, f"does not compile as MJCF: {first_line}") from None
+        raise _fail(path, f"does not compile as MJCF: {first_line(error)}") from None
 
 
 def check_robot(robot: str | os.PathLike | None) -> RobotParams:
@@ -122,9 +126,7 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
     roots = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
     root_names = [_name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in roots]
     if root_names != [CHASSIS]:
-        raise _fail(
-            path, f"needs exactly one top-level body named '{CHASSIS}', found {root_names}"
-        )
+        raise _fail(path, f"needs exactly one top-level body named '{CHASSIS}', found {root_names}")
     chassis = roots[0]
 
     radii, wheel_pos = [], []
@@ -151,9 +153,18 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
         wheel = model.jnt_bodyid[joint]
         if model.body_parentid[wheel] != chassis:
             raise _fail(path, f"wheel of '{actuator_name}' must be a child body of '{CHASSIS}'")
+        axis = rotation_matrix(model.body_quat[wheel]) @ model.jnt_axis[joint]
+        if axis[1] < _MIN_AXIS_ALIGNMENT:
+            raise _fail(
+                path,
+                f"joint of '{actuator_name}' must turn about the chassis +y axis "
+                "(so that a positive speed rolls the robot forward)",
+            )
         geoms = [
             g
-            for g in range(model.body_geomadr[wheel], model.body_geomadr[wheel] + model.body_geomnum[wheel])
+            for g in range(
+                model.body_geomadr[wheel], model.body_geomadr[wheel] + model.body_geomnum[wheel]
+            )
             if int(model.geom_type[g]) in _WHEEL_GEOM_TYPES
             and model.geom_contype[g] | model.geom_conaffinity[g]
         ]
@@ -163,7 +174,9 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
         wheel_pos.append(model.body_pos[wheel].copy())
 
     rangefinders = [
-        s for s in range(model.nsensor) if model.sensor_type[s] == mujoco.mjtSensor.mjSENS_RANGEFINDER
+        s
+        for s in range(model.nsensor)
+        if model.sensor_type[s] == mujoco.mjtSensor.mjSENS_RANGEFINDER
     ]
     if len(rangefinders) != NUM_RANGEFINDERS:
         raise _fail(path, f"needs {NUM_RANGEFINDERS} rangefinders, found {len(rangefinders)}")
@@ -177,10 +190,8 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
             raise _fail(path, f"rangefinder '{sensor_name}' must sit on the '{CHASSIS}' body")
         if model.sensor_cutoff[sensor] <= 0:
             raise _fail(path, f"rangefinder '{sensor_name}' needs a positive cutoff [m]")
-        rotation = np.zeros(9)
-        mujoco.mju_quat2Mat(rotation, model.site_quat[site])
-        ray = rotation.reshape(3, 3)[:, 2]  # Rangefinders look along the site's +z axis.
-        if abs(ray[2]) > 0.5:
+        ray = rotation_matrix(model.site_quat[site])[:, 2]  # Rangefinders look along site +z.
+        if abs(ray[2]) > 1 - _MIN_AXIS_ALIGNMENT:
             raise _fail(path, f"rangefinder '{sensor_name}' must look sideways, not up or down")
         angles.append(float(np.arctan2(ray[1], ray[0])))
         heights.append(float(model.site_pos[site, 2]))

@@ -32,9 +32,18 @@ from dm_control.suite import base
 from dm_env import specs
 
 from robotmaze.drive import wrap_angle
+from robotmaze.errors import first_line
+from robotmaze.geometry import ray_segment_distances
 from robotmaze.itinerary import Itinerary
-from robotmaze.maze import WALL_GROUP, MazeLayout, ray_segment_distances
-from robotmaze.robot import CHASSIS, MODELS_DIR, WHEEL_ACTUATORS, RobotParams, check_robot
+from robotmaze.maze import WALL_GROUP, MazeLayout
+from robotmaze.robot import (
+    CHASSIS,
+    MODELS_DIR,
+    WHEEL_ACTUATORS,
+    RobotContractError,
+    RobotParams,
+    check_robot,
+)
 from robotmaze.trajectory import Event
 
 ARENA_PATH = MODELS_DIR / "arenas" / "eight_maze.xml"
@@ -163,15 +172,15 @@ class EightMaze(base.Task):
         random: int | np.random.RandomState | None = None,
     ) -> None:
         """Args:
-          robot: the robot's parameters (from `robot.check_robot`).
-          layout: the maze geometry.
-          tutor_walls: switch tutor walls on for the requested sequence (the tutor sees
-            them through `tutor_ranges`; the true `ranges` never do).
-          cues: light the cue of the requested next loop in the stem band.
-          sequence: requested loop letters, repeated (L/R or A/B).
-          start: start pose (x [m], y [m], heading [rad]); default the arena's `start` site
-            heading +x.
-          random: seed or RandomState for everything random in the task.
+        robot: the robot's parameters (from `robot.check_robot`).
+        layout: the maze geometry.
+        tutor_walls: switch tutor walls on for the requested sequence (the tutor sees
+          them through `tutor_ranges`; the true `ranges` never do).
+        cues: light the cue of the requested next loop in the stem band.
+        sequence: requested loop letters, repeated (L/R or A/B).
+        start: start pose (x [m], y [m], heading [rad]); default the arena's `start` site
+          heading +x.
+        random: seed or RandomState for everything random in the task.
         """
         super().__init__(random=random)
         self.robot = robot
@@ -265,10 +274,23 @@ def compose(robot: RobotParams) -> tuple[mjcf.RootElement, str]:
       The composed MJCF model and the robot's namespace in it.
     """
     arena = mjcf.from_path(str(ARENA_PATH))
-    robot_model = mjcf.from_path(str(robot.path))
-    start = arena.find("site", "start")
-    frame = arena.attach(robot_model)
-    frame.pos = start.pos
+    try:
+        robot_model = mjcf.from_path(str(robot.path))
+    except Exception as error:  # PyMJCF raises many types; all mean "cannot attach".
+        raise RobotContractError(
+            f"robot file {robot.path}: PyMJCF cannot read it: {first_line(error)}"
+        ) from None
+    # PyMJCF refuses to merge differing <compiler> settings; the arena needs none of its
+    # own, so it takes the robot's (for example angle="radian").
+    for name, value in robot_model.compiler.get_attributes().items():
+        arena.compiler.set_attributes(**{name: value})
+    try:
+        frame = arena.attach(robot_model)
+    except ValueError as error:
+        raise RobotContractError(
+            f"robot file {robot.path}: cannot be attached to the arena: {first_line(error)}"
+        ) from None
+    frame.pos = arena.find("site", "start").pos
     frame.add("freejoint")
     return arena, robot_model.model
 
@@ -294,7 +316,7 @@ def load(
 
     Raises:
       RobotContractError: when the robot file is missing or breaks the contract.
-      ValueError: on a bad task option (for example an invalid sequence).
+      UsageError: on a bad task option (for example an invalid sequence).
     """
     params = check_robot(robot)
     arena, namespace = compose(params)

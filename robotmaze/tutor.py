@@ -38,11 +38,11 @@ class BraitenbergTutor:
         random: np.random.Generator | None = None,
     ) -> None:
         """Args:
-          robot: wheel radius, track width and actuator limits come from here.
-          control_timestep: duration of one control step [s].
-          heading_noise_rad: std of Gaussian noise added to the heading command every
-            step (makes every loop differ when generating data); 0 for none.
-          random: source of that noise.
+        robot: wheel radius, track width and actuator limits come from here.
+        control_timestep: duration of one control step [s].
+        heading_noise_rad: std of Gaussian noise added to the heading command every
+          step (makes every loop differ when generating data); 0 for none.
+        random: source of that noise.
         """
         self.robot = robot
         self.control_timestep = control_timestep

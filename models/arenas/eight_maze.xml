@@ -10,7 +10,11 @@
   The robot is attached by the task at the site "start" with a free joint.
 -->
 <mujoco model="eight_maze">
-  <compiler angle="degree" autolimits="true"/>
+  <!--
+    No angle-dependent attribute here (rotations are quaternions), so the task can adopt
+    the attached robot's <compiler> settings, whatever its angle unit.
+  -->
+  <compiler autolimits="true"/>
   <option timestep="0.005" integrator="implicitfast"/>
 
   <visual>
@@ -56,14 +60,14 @@
 
     <!--
       Tutor walls: diagonal segments across the intersections, centre +- half-length
-      along the geom's x axis. Left ones close the straight path through the left
+      along the geom's x axis (rotated by +-26.565 degrees about z). Left ones close the straight path through the left
       intersection (on while in the bottom / top loop), right ones close the branch
       not to be taken next.
     -->
-    <geom name="tutor_left_up" class="tutor_wall" pos="0.5 2.75 0.15" euler="0 0 26.565051"/>
-    <geom name="tutor_left_down" class="tutor_wall" pos="0.5 2.25 0.15" euler="0 0 -26.565051"/>
-    <geom name="tutor_right_down" class="tutor_wall" pos="2.5 2.25 0.15" euler="0 0 26.565051"/>
-    <geom name="tutor_right_up" class="tutor_wall" pos="2.5 2.75 0.15" euler="0 0 -26.565051"/>
+    <geom name="tutor_left_up" class="tutor_wall" pos="0.5 2.75 0.15" quat="0.973249 0 0 0.229753"/>
+    <geom name="tutor_left_down" class="tutor_wall" pos="0.5 2.25 0.15" quat="0.973249 0 0 -0.229753"/>
+    <geom name="tutor_right_down" class="tutor_wall" pos="2.5 2.25 0.15" quat="0.973249 0 0 0.229753"/>
+    <geom name="tutor_right_up" class="tutor_wall" pos="2.5 2.75 0.15" quat="0.973249 0 0 -0.229753"/>
 
     <!-- Zones (box sites, footprint = pos +- size). -->
     <site name="stem" class="zone" pos="1.5 2.5 0.001" size="0.5 0.5 0.001"/>

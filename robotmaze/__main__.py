@@ -1,0 +1,7 @@
+"""`python -m robotmaze` is the `robotmaze` command."""
+
+import sys
+
+from robotmaze.cli import main
+
+sys.exit(main())

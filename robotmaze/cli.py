@@ -1,0 +1,165 @@
+"""The `robotmaze` command line.
+
+Every sub-command runs headless. Bad input (a missing or contract-breaking robot file,
+an invalid sequence, a bad number) ends with one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from robotmaze.errors import UsageError
+
+EXIT_USAGE = 2
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {value}")
+    return value
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from robotmaze import recording, rollout
+    from robotmaze.files import write_json
+    from robotmaze.itinerary import parse_sequence
+    from robotmaze.task import CONTROL_TIMESTEP_S, load
+    from robotmaze.tutor import BraitenbergTutor
+
+    sequence = parse_sequence(args.sequence)
+    env = load(
+        args.robot,
+        seed=args.seed,
+        time_limit=float("inf"),
+        tutor_walls=args.tutor_walls,
+        sequence=sequence,
+    )
+    policy = BraitenbergTutor(
+        env.task.robot,
+        CONTROL_TIMESTEP_S,
+        heading_noise_rad=args.heading_noise,
+        random=np.random.default_rng(args.seed),
+    )
+    log = rollout.run(env, policy, args.steps, progress=not args.quiet, description="tutor")
+    summary = rollout.summarize(
+        env, log, controller=args.controller, seed=args.seed, tutor_walls=args.tutor_walls
+    )
+    rrd = Path(args.rrd or f"recordings/{args.controller}.rrd")
+    recording.write_rollout(
+        rrd,
+        env.task.layout,
+        log,
+        recording_name=f"{args.controller} on {env.task.robot.name}",
+        description=_describe(summary),
+    )
+    summary_path = Path(args.summary) if args.summary else rrd.with_suffix(".json")
+    write_json(summary_path, summary)
+    print(
+        f"{summary['steps']} steps, {summary['collisions']} collisions, "
+        f"{len(summary['decisions'])} loops: {summary['decisions'] or '-'}\n"
+        f"recording: {rrd}  (open with: rerun {rrd})\nsummary:   {summary_path}"
+    )
+    return 0
+
+
+def _describe(summary: dict) -> str:
+    rows = "\n".join(f"| {k} | {v} |" for k, v in summary.items() if k != "decision_steps")
+    return (
+        f"# robotmaze rollout: {summary['controller']} on {summary['robot']}\n\n"
+        "The robot drives the figure-eight maze (MuJoCo physics). Left: the map with the "
+        "robot, its 8 rangefinder rays and the tutor walls while they are on; right: the "
+        "sensor values, wheel commands and headings on the `step` timeline. "
+        "L = top loop, R = bottom loop.\n\n| key | value |\n|---|---|\n" + rows + "\n"
+    )
+
+
+def _cmd_check_robot(args: argparse.Namespace) -> int:
+    from robotmaze.robot import check_robot
+
+    params = check_robot(args.robot)
+    report = {
+        "name": params.name,
+        "path": str(params.path),
+        "wheel_radius_m": params.wheel_radius,
+        "track_width_m": params.track_width,
+        "mass_kg": round(params.mass, 6),
+        "sensor_angles_deg": np.degrees(params.sensor_angles).round(3).tolist(),
+        "sensor_cutoffs_m": params.sensor_cutoffs.tolist(),
+        "sensor_heights_m": params.sensor_heights.tolist(),
+        "wheel_ctrlrange_rad_s": params.wheel_ctrlrange.tolist(),
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        for key, value in report.items():
+            print(f"{key:24s} {value}")
+        print("ok: follows the robot contract")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="robotmaze",
+        description="A physically simulated reproduction of 'From implicit learning to "
+        "explicit representations' (reservoir computing in an 8-maze).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("rollout", help="drive the robot headless; write a .rrd and a summary")
+    p.add_argument("--controller", choices=["tutor"], default="tutor")
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--steps", type=_positive_int, default=10_000, help="control steps")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rrd", help="recording path (default recordings/CONTROLLER.rrd)")
+    p.add_argument("--summary", help="JSON summary path (default: the .rrd path with .json)")
+    p.add_argument(
+        "--sequence", default="RL", help="loops the tutor walls force, repeated (L/R or A/B)"
+    )
+    p.add_argument(
+        "--tutor-walls",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="switch tutor walls on (default) or let the tutor drive without them",
+    )
+    p.add_argument(
+        "--heading-noise",
+        type=float,
+        default=0.0,
+        help="std of noise added to the tutor's heading command each step [rad]",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_rollout)
+
+    p = sub.add_parser("check-robot", help="check a robot file against the robot contract")
+    p.add_argument("robot", help="robot name or MJCF path")
+    p.add_argument("--json", action="store_true", help="print the findings as JSON")
+    p.set_defaults(func=_cmd_check_robot)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `robotmaze` console script."""
+    args = build_parser().parse_args(argv)
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except UsageError as error:
+        print(f"robotmaze {args.command}: error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"robotmaze {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

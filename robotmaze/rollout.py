@@ -1,0 +1,100 @@
+"""Running a policy in the maze and summarising what it did.
+
+A policy is any object with `reset(observation)` and `__call__(observation) -> action`
+and a `heading_command` attribute (the tutor and the ESN both are). Row t of the
+resulting `Trajectory` holds the observation the policy saw at step t, the action it
+chose and the heading it commanded; events carry the step of the observation in which
+they were detected.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any, Protocol
+
+import numpy as np
+from dm_control.rl import control
+from tqdm import tqdm
+
+from robotmaze.errors import UsageError
+from robotmaze.trajectory import Trajectory
+
+
+class Policy(Protocol):
+    """What `run` drives the robot with."""
+
+    heading_command: float
+
+    def reset(self, observation: Any) -> None: ...
+
+    def __call__(self, observation: Any) -> np.ndarray: ...
+
+
+def run(
+    env: control.Environment,
+    policy: Policy,
+    steps: int,
+    *,
+    progress: bool = True,
+    description: str = "rollout",
+) -> Trajectory:
+    """Resets `env` and runs `policy` for `steps` control steps.
+
+    Returns:
+      The trajectory; `env.task` keeps the itinerary (decisions, completed loops).
+    """
+    if steps < 1:
+        raise UsageError(f"steps must be at least 1, got {steps}")
+    task, physics = env.task, env.physics
+    log = Trajectory.empty(steps, len(task.layout.tutor_walls))
+    timestep = env.reset()
+    policy.reset(timestep.observation)
+    for t in tqdm(
+        range(steps), desc=description, unit="step", disable=not progress, mininterval=0.5
+    ):
+        obs = timestep.observation
+        origins, directions = physics.rays()
+        action = policy(obs)
+        log.pose[t] = obs["pose"]
+        log.ranges[t] = obs["ranges"]
+        log.cues[t] = obs["cues"]
+        log.ray_origins[t] = origins
+        log.ray_ends[t] = origins + directions * (obs["ranges"] * physics.wiring.cutoffs)[:, None]
+        log.wheel_commands[t] = action
+        log.heading_command[t] = policy.heading_command
+        log.collisions[t] = task.collided
+        log.tutor_walls[t] = task.tutor_walls()
+        timestep = env.step(action)
+        if timestep.last() and t < steps - 1:
+            raise UsageError(
+                f"the episode ended after {t + 1} steps; raise the time limit to run {steps}"
+            )
+    log.events = [e for e in task.events() if e.step < steps]
+    return log
+
+
+def alternation_accuracy(decisions: str) -> float | None:
+    """Fraction of consecutive decisions that differ (None with fewer than two)."""
+    if len(decisions) < 2:
+        return None
+    return float(np.mean([a != b for a, b in itertools.pairwise(decisions)]))
+
+
+def summarize(env: control.Environment, log: Trajectory, **extra: Any) -> dict[str, Any]:
+    """The rollout's JSON summary (stable keys: steps, collisions, decisions, stem_passes)."""
+    itinerary = env.task.itinerary
+    completed = "".join(itinerary.completed)
+    decision_steps = [e.step for e in log.events if e.kind == "decision"]
+    return {
+        "steps": log.steps,
+        "collisions": int(log.collisions.sum()),
+        "decisions": completed,
+        "stem_passes": sum(e.kind == "stem_pass" for e in log.events),
+        "decisions_taken": log.decisions(),
+        "decision_steps": decision_steps,
+        "alternation_accuracy": alternation_accuracy(completed),
+        "robot": env.task.robot.name,
+        "robot_file": str(env.task.robot.path),
+        "sequence": env.task.sequence,
+        **extra,
+    }
