@@ -47,6 +47,7 @@ def run(
         raise UsageError(f"steps must be at least 1, got {steps}")
     task, physics = env.task, env.physics
     log = Trajectory.empty(steps, len(task.layout.tutor_walls))
+    log.sensor_angles = task.robot.sensor_angles.copy()
     timestep = env.reset()
     policy.reset(timestep.observation)
     for t in tqdm(

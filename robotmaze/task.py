@@ -171,16 +171,18 @@ class EightMaze(base.Task):
         start: tuple[float, float, float] | None = None,
         random: int | np.random.RandomState | None = None,
     ) -> None:
-        """Args:
-        robot: the robot's parameters (from `robot.check_robot`).
-        layout: the maze geometry.
-        tutor_walls: switch tutor walls on for the requested sequence (the tutor sees
-          them through `tutor_ranges`; the true `ranges` never do).
-        cues: light the cue of the requested next loop in the stem band.
-        sequence: requested loop letters, repeated (L/R or A/B).
-        start: start pose (x [m], y [m], heading [rad]); default the arena's `start` site
-          heading +x.
-        random: seed or RandomState for everything random in the task.
+        """Creates the task.
+
+        Args:
+          robot: the robot's parameters (from `robot.check_robot`).
+          layout: the maze geometry.
+          tutor_walls: switch tutor walls on for the requested sequence (the tutor sees
+            them through `tutor_ranges`; the true `ranges` never do).
+          cues: light the cue of the requested next loop in the stem band.
+          sequence: requested loop letters, repeated (L/R or A/B).
+          start: start pose (x [m], y [m], heading [rad]); default the arena's `start`
+            site, heading +x.
+          random: seed or RandomState for everything random in the task.
         """
         super().__init__(random=random)
         self.robot = robot

@@ -12,6 +12,8 @@ import dataclasses
 import numpy as np
 
 NUM_SENSORS = 8
+# The paper's sensor directions: linspace(-90, 90, 10) degrees without its ends.
+_PAPER_ANGLES = np.radians(np.linspace(-70.0, 70.0, NUM_SENSORS))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +49,7 @@ class Trajectory:
       collisions: (T,) True where the robot touched a maze wall during that step.
       tutor_walls: (T, 4) True where each tutor wall was switched on.
       cues: (T, 2) [right_cue, left_cue] as observed.
+      sensor_angles: (8,) direction of each sensor relative to the heading [rad].
       events: stem passes and decisions in step order.
       series: extra named scalar series of length T (for example "esn/output"),
         logged under their names.
@@ -61,6 +64,7 @@ class Trajectory:
     collisions: np.ndarray
     tutor_walls: np.ndarray
     cues: np.ndarray
+    sensor_angles: np.ndarray = dataclasses.field(default_factory=lambda: _PAPER_ANGLES.copy())
     events: list[Event] = dataclasses.field(default_factory=list)
     series: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
@@ -93,10 +97,11 @@ class Trajectory:
         cut = {
             f.name: getattr(self, f.name)[:steps]
             for f in dataclasses.fields(self)
-            if isinstance(getattr(self, f.name), np.ndarray)
+            if isinstance(getattr(self, f.name), np.ndarray) and f.name != "sensor_angles"
         }
         return Trajectory(
             **cut,
+            sensor_angles=self.sensor_angles,
             events=[e for e in self.events if e.step < steps],
             series={k: v[:steps] for k, v in self.series.items()},
         )

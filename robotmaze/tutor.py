@@ -37,12 +37,16 @@ class BraitenbergTutor:
         heading_noise_rad: float = 0.0,
         random: np.random.Generator | None = None,
     ) -> None:
-        """Args:
-        robot: wheel radius, track width and actuator limits come from here.
-        control_timestep: duration of one control step [s].
-        heading_noise_rad: std of Gaussian noise added to the heading command every
-          step (makes every loop differ when generating data); 0 for none.
-        random: source of that noise.
+        """Creates the tutor.
+
+        Args:
+          robot: wheel radius, track width and actuator limits come from here.
+          control_timestep: duration of one control step [s].
+          heading_noise_rad: std of Gaussian noise added to the heading the wheels are
+            sent every step, not to `heading_command` (the clean training target); it
+            makes every loop differ when generating data, as the paper's position noise
+            does. 0 for none.
+          random: source of that noise.
         """
         self.robot = robot
         self.control_timestep = control_timestep
@@ -58,8 +62,9 @@ class BraitenbergTutor:
         dv = float(WEIGHTS @ observation["tutor_ranges"])
         if abs(dv) > DEAD_ZONE:
             self.heading_command += GAIN_RAD * dv
+        executed = self.heading_command
         if self.heading_noise_rad:
-            self.heading_command += self.heading_noise_rad * self.random.standard_normal()
+            executed += self.heading_noise_rad * self.random.standard_normal()
         return drive.wheel_speeds(
-            self.heading_command, float(observation["pose"][2]), self.robot, self.control_timestep
+            executed, float(observation["pose"][2]), self.robot, self.control_timestep
         )

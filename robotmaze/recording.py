@@ -1,0 +1,368 @@
+"""Writes a rollout to a Rerun `.rrd` file: the maze map, the robot and its sensors over time.
+
+Everything time-varying sits on one sequence timeline, `step` (the control step index), and
+is sent in columns with `send_columns`: one call per entity for the whole rollout instead of
+one `log` call per step, which keeps a 50k-step rollout to a few seconds.
+
+Entity paths (all under `prefix` when one is given):
+
+- `maze` (static y-flip so that +y points up in the 2D view), `maze/walls`,
+  `maze/zones/<name>`, `maze/trail` (static: the whole path);
+- `maze/robot`, `maze/robot/heading`, `maze/robot/rays`, `maze/tutor_walls/<name>`,
+  `maze/decisions` (all on `step`);
+- `sensors` (8 series), `commands/wheels`, `commands/heading`, `pose/heading`, `pose/x`,
+  `pose/y`, `cues`, `series/<name>`;
+- `events/stem_passes`, `events/decisions`, `events/collisions` (text log entries, plus
+  markers on the plots for stem passes and decisions);
+- `description` (static markdown).
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from robotmaze.files import atomic_path
+from robotmaze.maze import TUTOR_WALLS, MazeLayout
+from robotmaze.trajectory import NUM_SENSORS, Trajectory
+
+TIMELINE = "step"
+ROBOT_RADIUS_M = 0.1
+HEADING_ARROW_LENGTH_M = 0.15
+WALL_LINE_RADIUS_M = 0.01
+RAY_LINE_RADIUS_M = 0.005
+TUTOR_WALL_LINE_RADIUS_M = 0.02
+TRAIL_LINE_RADIUS_M = 0.01
+DECISION_RADIUS_M = 0.08
+MAP_MARGIN_M = 0.2
+
+WALL_COLOR = (128, 128, 128)
+TRAIL_COLOR = (90, 90, 200, 80)
+ROBOT_COLOR = (40, 40, 40)
+TUTOR_WALL_COLOR = (200, 0, 200)
+ZONE_COLORS = {
+    "stem": (255, 200, 0, 110),  # the cue zone
+    "top_loop": (0, 120, 255, 50),
+    "bottom_loop": (255, 120, 0, 50),
+    "left_intersection": (0, 160, 0, 50),
+    "right_intersection": (0, 160, 0, 50),
+}
+DEFAULT_ZONE_COLOR = (150, 150, 150, 50)
+LOOP_COLORS = {"L": (30, 110, 255), "R": (255, 140, 0)}  # L = top loop, R = bottom loop
+STEM_PASS_COLOR = (120, 120, 120)
+COLLISION_COLOR = (220, 0, 0)
+SENSOR_COLORS = [
+    (228, 26, 28), (255, 127, 0), (200, 180, 0), (77, 175, 74),
+    (0, 170, 170), (55, 126, 184), (152, 78, 163), (247, 129, 191),
+]  # fmt: skip
+
+
+def _join(prefix: str, path: str) -> str:
+    """Entity path `path` placed under `prefix` (no leading slash); `path` may be empty."""
+    return "/".join(part for part in (prefix.strip("/"), path) if part)
+
+
+def _bp(prefix: str, path: str) -> str:
+    """Absolute entity path (or query) for the blueprint."""
+    return "/" + _join(prefix, path)
+
+
+def rollout_blueprint(
+    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0)
+) -> rrb.Blueprint:
+    """The default layout: the map on the left, the time series on the right.
+
+    `maze_size` (width, height) [m] sets the initial 2D view bounds. The map view's origin is
+    the prefix root so that the y-flip logged at `maze` applies (the 2D view draws +y down).
+    """
+    width, height = maze_size
+    map_view = rrb.Spatial2DView(
+        name="maze",
+        origin=_bp(prefix, ""),
+        contents=_bp(prefix, "maze/**"),
+        visual_bounds=rrb.VisualBounds2D(
+            x_range=[-MAP_MARGIN_M, width + MAP_MARGIN_M],
+            y_range=[-height - MAP_MARGIN_M, MAP_MARGIN_M],  # flipped y
+        ),
+    )
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(name="sensors", origin=_bp(prefix, "sensors")),
+        rrb.TimeSeriesView(name="wheel commands [rad/s]", origin=_bp(prefix, "commands/wheels")),
+        rrb.TimeSeriesView(
+            name="heading [rad]",
+            origin=_bp(prefix, ""),
+            contents=[_bp(prefix, "commands/heading"), _bp(prefix, "pose/heading")],
+        ),
+        rrb.TimeSeriesView(
+            name="cues, events, series",
+            origin=_bp(prefix, ""),
+            contents=[_bp(prefix, "cues"), _bp(prefix, "series/**"), _bp(prefix, "events/**")],
+        ),
+    )
+    texts = rrb.Horizontal(
+        rrb.TextDocumentView(name="description", origin=_bp(prefix, "description")),
+        rrb.TextLogView(name="events", origin=_bp(prefix, "events")),
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(map_view, texts, row_shares=[4, 1]),
+            plots,
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline=TIMELINE),
+    )
+
+
+def _log_static(
+    rec: rr.RecordingStream,
+    layout: MazeLayout,
+    trajectory: Trajectory,
+    prefix: str,
+    description: str,
+) -> None:
+    """The map, the whole trail, the description and the per-entity styling."""
+    rec.log(_join(prefix, "maze"), rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True, strict=True)
+    closed_walls = np.concatenate([layout.walls, layout.walls[:, :1]], axis=1)
+    rec.log(
+        _join(prefix, "maze/walls"),
+        rr.LineStrips2D(closed_walls, colors=WALL_COLOR, radii=WALL_LINE_RADIUS_M),
+        static=True,
+        strict=True,
+    )
+    for name, (xmin, ymin, xmax, ymax) in layout.zones.items():
+        rec.log(
+            _join(prefix, f"maze/zones/{name}"),
+            rr.Boxes2D(
+                mins=[xmin, ymin],
+                sizes=[xmax - xmin, ymax - ymin],
+                labels=name,
+                colors=ZONE_COLORS.get(name, DEFAULT_ZONE_COLOR),
+                draw_order=1.0,
+            ),
+            static=True,
+            strict=True,
+        )
+    rec.log(
+        _join(prefix, "maze/trail"),
+        rr.LineStrips2D(
+            [trajectory.pose[:, :2]], colors=TRAIL_COLOR, radii=TRAIL_LINE_RADIUS_M, draw_order=5.0
+        ),
+        static=True,
+        strict=True,
+    )
+    rec.log(
+        _join(prefix, "description"),
+        rr.TextDocument(
+            description
+            or f"{trajectory.steps} control steps, decisions `{trajectory.decisions() or '-'}`.",
+            media_type=rr.MediaType.MARKDOWN,
+        ),
+        static=True,
+        strict=True,
+    )
+
+    styles = {
+        "maze/robot": rr.Points2D.from_fields(
+            radii=ROBOT_RADIUS_M, colors=ROBOT_COLOR, draw_order=30.0
+        ),
+        "maze/robot/heading": rr.Arrows2D.from_fields(colors=ROBOT_COLOR, draw_order=31.0),
+        "maze/robot/rays": rr.LineStrips2D.from_fields(radii=RAY_LINE_RADIUS_M, draw_order=20.0),
+        "maze/decisions": rr.Points2D.from_fields(radii=DECISION_RADIUS_M, draw_order=25.0),
+        "sensors": rr.SeriesLines(
+            names=[f"{a:+.0f} deg" for a in np.degrees(trajectory.sensor_angles)],
+            colors=SENSOR_COLORS,
+        ),
+        "commands/wheels": rr.SeriesLines(names=["left", "right"]),
+        "commands/heading": rr.SeriesLines(names="commanded heading"),
+        "pose/heading": rr.SeriesLines(names="heading"),
+        "pose/x": rr.SeriesLines(names="x"),
+        "pose/y": rr.SeriesLines(names="y"),
+        "cues": rr.SeriesLines(names=["right cue", "left cue"]),
+        "events/stem_passes": rr.SeriesPoints(
+            names="stem pass", colors=STEM_PASS_COLOR, markers="down"
+        ),
+        "events/decisions": rr.SeriesPoints(
+            names="decision (+1 L, -1 R)", markers="diamond", marker_sizes=6.0
+        ),
+    }
+    for name in TUTOR_WALLS:
+        styles[f"maze/tutor_walls/{name}"] = rr.LineStrips2D.from_fields(
+            colors=TUTOR_WALL_COLOR, radii=TUTOR_WALL_LINE_RADIUS_M, draw_order=15.0
+        )
+    for name in trajectory.series:
+        styles[f"series/{name}"] = rr.SeriesLines(names=name)
+    for path, style in styles.items():
+        rec.log(_join(prefix, path), style, static=True, strict=True)
+
+
+def _ray_colors(ranges: np.ndarray) -> np.ndarray:
+    """(N,) sensor values in [0, 1] -> (N, 3) uint8 colours, near = red, far = green."""
+    v = np.clip(ranges, 0.0, 1.0)
+    return (np.stack([1.0 - v, v, np.zeros_like(v)], axis=-1) * 255).astype(np.uint8)
+
+
+def _log_events(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> None:
+    """Stem passes, decisions and collision onsets as text, plot markers and map labels."""
+    stem = [e.step for e in trajectory.events if e.kind == "stem_pass"]
+    if stem:
+        rec.send_columns(
+            _join(prefix, "events/stem_passes"),
+            indexes=[rr.TimeColumn(TIMELINE, sequence=stem)],
+            columns=[
+                *rr.TextLog.columns(text=["stem pass"] * len(stem), level=["INFO"] * len(stem)),
+                *rr.Scalars.columns(scalars=np.zeros(len(stem))),
+            ],
+            strict=True,
+        )
+    decisions = [e for e in trajectory.events if e.kind == "decision"]
+    if decisions:
+        steps = [e.step for e in decisions]
+        labels = [e.label for e in decisions]
+        colors = np.array([LOOP_COLORS.get(label, STEM_PASS_COLOR) for label in labels], np.uint8)
+        rec.send_columns(
+            _join(prefix, "events/decisions"),
+            indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
+            columns=[
+                *rr.TextLog.columns(
+                    text=[f"decision {label}" for label in labels],
+                    level=["INFO"] * len(labels),
+                    color=colors,
+                ),
+                *rr.Scalars.columns(scalars=[1.0 if label == "L" else -1.0 for label in labels]),
+                *rr.SeriesPoints.columns(colors=colors),
+            ],
+            strict=True,
+        )
+        # On the map each row holds every decision so far (the count is small, so the
+        # quadratic size does not matter), so that all labels stay visible.
+        upto = np.concatenate([np.arange(k + 1) for k in range(len(decisions))])
+        rec.send_columns(
+            _join(prefix, "maze/decisions"),
+            indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
+            columns=rr.Points2D.columns(
+                positions=trajectory.pose[np.array(steps)[upto], :2],
+                labels=[labels[i] for i in upto],
+                colors=colors[upto],
+            ).partition(np.arange(1, len(decisions) + 1)),
+            strict=True,
+        )
+    onsets = np.flatnonzero(np.diff(trajectory.collisions.astype(np.int8), prepend=0) > 0)
+    if onsets.size:
+        rec.send_columns(
+            _join(prefix, "events/collisions"),
+            indexes=[rr.TimeColumn(TIMELINE, sequence=onsets)],
+            columns=rr.TextLog.columns(
+                text=["collision"] * onsets.size,
+                level=["WARN"] * onsets.size,
+                color=np.tile(np.uint8(COLLISION_COLOR), (onsets.size, 1)),
+            ),
+            strict=True,
+        )
+
+
+def log_rollout(
+    rec: rr.RecordingStream,
+    layout: MazeLayout,
+    trajectory: Trajectory,
+    *,
+    prefix: str = "",
+    description: str = "",
+) -> None:
+    """Logs one rollout into `rec`, every entity under `prefix` (e.g. "runs/best").
+
+    Several rollouts can share one recording under different prefixes; each gets its own map
+    and plots. `description` (markdown) defaults to a one-line summary. The blueprint is not
+    sent here (see `rollout_blueprint`).
+    """
+    steps = trajectory.steps
+    _log_static(rec, layout, trajectory, prefix, description)
+    time = [rr.TimeColumn(TIMELINE, sequence=np.arange(steps))]
+
+    xy = trajectory.pose[:, :2]
+    heading = trajectory.pose[:, 2]
+    rec.send_columns(
+        _join(prefix, "maze/robot"), time, rr.Points2D.columns(positions=xy), strict=True
+    )
+    direction = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    rec.send_columns(
+        _join(prefix, "maze/robot/heading"),
+        time,
+        rr.Arrows2D.columns(origins=xy, vectors=HEADING_ARROW_LENGTH_M * direction),
+        strict=True,
+    )
+    rays = np.stack([trajectory.ray_origins, trajectory.ray_ends], axis=2)  # (T, 8, 2, 2)
+    rec.send_columns(
+        _join(prefix, "maze/robot/rays"),
+        time,
+        rr.LineStrips2D.columns(
+            strips=rays.reshape(-1, 2, 2), colors=_ray_colors(trajectory.ranges.reshape(-1))
+        ).partition(np.full(steps, NUM_SENSORS)),
+        strict=True,
+    )
+
+    # Tutor walls: rows only where a wall switches, with the segment (on) or nothing (off).
+    for k, name in enumerate(TUTOR_WALLS[: trajectory.tutor_walls.shape[1]]):
+        on = trajectory.tutor_walls[:, k]
+        changes = np.flatnonzero(np.diff(on.astype(np.int8), prepend=0))
+        if changes.size == 0:
+            continue
+        lengths = on[changes].astype(np.int64)
+        segments = np.repeat(layout.tutor_walls[k][None], lengths.sum(), axis=0)
+        rec.send_columns(
+            _join(prefix, f"maze/tutor_walls/{name}"),
+            [rr.TimeColumn(TIMELINE, sequence=changes)],
+            rr.LineStrips2D.columns(strips=segments).partition(lengths),
+            strict=True,
+        )
+
+    scalars = {
+        "sensors": trajectory.ranges,
+        "commands/wheels": trajectory.wheel_commands,
+        "commands/heading": trajectory.heading_command,
+        "pose/heading": heading,
+        "pose/x": xy[:, 0],
+        "pose/y": xy[:, 1],
+        "cues": trajectory.cues,
+        **{f"series/{name}": values for name, values in trajectory.series.items()},
+    }
+    for path, values in scalars.items():
+        rec.send_columns(
+            _join(prefix, path),
+            time,
+            rr.Scalars.columns(scalars=np.asarray(values, np.float64)),
+            strict=True,
+        )
+    _log_events(rec, trajectory, prefix)
+
+
+def write_rollout(
+    path: str | os.PathLike,
+    layout: MazeLayout,
+    trajectory: Trajectory,
+    *,
+    application_id: str = "robotmaze",
+    recording_name: str = "rollout",
+    description: str = "",
+    prefix: str = "",
+    recording_id: str | None = None,
+) -> None:
+    """Writes one rollout, with its default blueprint, to the `.rrd` file at `path`.
+
+    Uses a dedicated recording stream (the global one is left alone). The data goes to a
+    temporary file next to `path`, which replaces `path` only once complete, so an
+    interrupted run never leaves a truncated recording behind. `recording_id` defaults to
+    a fresh UUID.
+    """
+    rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4())
+    with atomic_path(path, ".rrd") as tmp:
+        try:
+            rec.save(tmp, default_blueprint=rollout_blueprint(prefix, maze_size=layout.size))
+            rec.send_recording_name(recording_name)
+            log_rollout(rec, layout, trajectory, prefix=prefix, description=description)
+            rec.flush()
+        finally:
+            rec.disconnect()  # Closes the file sink, which writes the footer.

@@ -1,0 +1,87 @@
+"""`robotmaze rollout` end to end: a real rollout, a real .rrd read back, a JSON summary."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from rerun.chunk import RrdReader
+
+STEPS = 900  # Two loops and a bit.
+
+
+@pytest.fixture(scope="module")
+def rollout_files(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rollout")
+    result = subprocess.run(
+        [
+            sys.executable, "-m", "robotmaze", "rollout", "--controller", "tutor",
+            "--steps", str(STEPS), "--seed", "1", "--rrd", str(out / "tutor.rrd"),
+            "--summary", str(out / "summary.json"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=out,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+def test_summary_has_the_promised_keys(rollout_files):
+    out, _ = rollout_files
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == STEPS
+    assert summary["collisions"] == 0
+    assert summary["decisions"] == "RL"
+    assert summary["stem_passes"] == 3
+    assert not list(out.glob(".*tmp")) and not list(out.glob(".tutor.rrd.*"))
+
+
+def test_recording_verifies_and_has_the_entities(rollout_files, rerun_env):
+    out, _ = rollout_files
+    rrd = out / "tutor.rrd"
+    verify = subprocess.run(
+        [sys.executable, "-m", "rerun", "rrd", "verify", str(rrd)],
+        capture_output=True,
+        text=True,
+        env=rerun_env,
+    )
+    assert verify.returncode == 0, verify.stderr
+    reader = RrdReader(rrd)
+    paths = set(reader.store().schema().entity_paths())
+    for expected in (
+        "/maze/walls",
+        "/maze/robot",
+        "/maze/robot/rays",
+        "/maze/tutor_walls/tutor_right_up",
+        "/sensors",
+        "/commands/wheels",
+        "/events/stem_passes",
+        "/events/decisions",
+        "/description",
+    ):
+        assert expected in paths, sorted(paths)
+    assert reader.blueprints(), "the recording has no default blueprint"
+
+
+def test_progress_bar_and_paths_are_reported(rollout_files):
+    _, result = rollout_files
+    assert "tutor:" in result.stderr and "step" in result.stderr  # tqdm's bar.
+    assert "tutor.rrd" in result.stdout and "summary.json" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["rollout", "--sequence", "LXR"], "sequence 'LXR' has 'X'"),
+        (["rollout", "--steps", "0"], "expected a number >= 1"),
+        (["rollout", "--controller", "dance"], "invalid choice"),
+    ],
+)
+def test_bad_options_exit_2(argv, message, tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "robotmaze", *argv], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
