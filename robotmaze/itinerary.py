@@ -2,7 +2,8 @@
 
 The itinerary turns positions into the study's discrete events: a *stem pass* when the
 robot leaves the central stem in +x, a *decision* when it then enters the top ("L", A)
-or the bottom ("R", B) loop. From a requested sequence of letters it also derives what
+or the bottom ("R", B) loop, and *off course* when it leaves the figure-eight's path
+(out of the stem backwards, or from one loop into the other without a stem pass). From a requested sequence of letters it also derives what
 the world shows the robot: which tutor walls are switched on, and which cue is lit.
 
 Tutor walls (REFERENCE.md): deep in a loop (past the loop zone's middle, the paper's
@@ -104,18 +105,24 @@ class Itinerary:
         in_stem = self.layout.zone_contains("stem", x, y)
         if in_stem and not self._in_stem and len(self.completed) < len(self.decisions):
             self.completed.append(self.decisions[-1])
-        if self._in_stem and not in_stem and x > zones["stem"][2]:
-            new.append(Event(step, "stem_pass"))
-            self._awaiting_decision = True
+        if self._in_stem and not in_stem:
+            if x > zones["stem"][2]:
+                new.append(Event(step, "stem_pass"))
+                self._awaiting_decision = True
+            elif x < zones["stem"][0]:
+                new.append(Event(step, "off_course", "stem backwards"))
         self._in_stem = in_stem
 
-        if self._awaiting_decision:
-            for letter, zone in ((LEFT, "top_loop"), (RIGHT, "bottom_loop")):
-                if self.layout.zone_contains(zone, x, y):
-                    self.decisions.append(letter)
-                    self.loop = letter
-                    self._awaiting_decision = False
-                    new.append(Event(step, "decision", letter))
+        for letter, zone in ((LEFT, "top_loop"), (RIGHT, "bottom_loop")):
+            if not self.layout.zone_contains(zone, x, y):
+                continue
+            if self._awaiting_decision:
+                self.decisions.append(letter)
+                new.append(Event(step, "decision", letter))
+            elif self.loop and letter != self.loop:  # Into the other loop, no stem pass.
+                new.append(Event(step, "off_course", f"into {letter} without a stem pass"))
+            self.loop = letter
+            self._awaiting_decision = False
 
         deep_top = y > _middle(zones["top_loop"])
         deep_bottom = y < _middle(zones["bottom_loop"])

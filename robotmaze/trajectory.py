@@ -22,10 +22,11 @@ class Event:
 
     Attributes:
       step: control step at which it happened.
-      kind: "stem_pass" (the robot left the stem zone in +x) or "decision" (the robot
-        committed to a loop at the right-hand intersection).
-      label: for decisions the loop letter, "L" (top loop) or "R" (bottom loop);
-        empty for stem passes.
+      kind: "stem_pass" (the robot left the stem zone in +x), "decision" (the robot
+        committed to a loop at the right-hand intersection) or "off_course" (it left the
+        figure-eight's path).
+      label: for decisions the loop letter, "L" (top loop) or "R" (bottom loop); for
+        off-course events what happened; empty for stem passes.
     """
 
     step: int

@@ -1,0 +1,217 @@
+"""Tutor datasets: what the ESN learns from, generated in the physical maze.
+
+The tutor drives with the tutor walls forcing a repeated sequence of loops (`RL` is the
+paper's alternation); the recorded `ranges` are the true sensors, which never see those
+walls (the paper: "the added walls are removed and the true sensor values are gathered").
+To make every loop differ, Gaussian noise of `DEFAULT_HEADING_NOISE_RAD` is added every
+step to the heading the wheels are sent (not to the target): the physical counterpart of
+the paper's position noise (0.7 units per step). At 2 cm per step it moves the robot
+sideways by about 2 mm per step, and the tutor's steering corrects it.
+
+A dataset is one .npz file (never pickle) with one row per control step and a JSON
+`metadata` entry; it is written atomically and validated when loaded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robotmaze.errors import UsageError
+from robotmaze.files import atomic_path
+from robotmaze.itinerary import parse_sequence
+
+DEFAULT_HEADING_NOISE_RAD = 0.1
+DEFAULT_STEPS = 50_000
+FORMAT = "robotmaze.dataset/1"
+# Loop labels as stored: 0 none (before the first decision / after the last), 1 L, 2 R.
+LOOP_CODES = {"": 0, "L": 1, "R": 2}
+LOOP_LETTERS = {code: letter for letter, code in LOOP_CODES.items()}
+
+# name -> (dtype kind, trailing shape); the first axis is the step (or event) axis.
+_PER_STEP = {
+    "ranges": ("f", (8,)),
+    "cues": ("f", (2,)),
+    "target": ("f", ()),
+    "wheel_commands": ("f", (2,)),
+    "pose": ("f", (3,)),
+    "loop": ("u", ()),
+    "next_decision": ("u", ()),
+}
+_EVENTS = {"stem_passes": ("i", ()), "decision_steps": ("i", ())}
+
+
+@dataclasses.dataclass
+class Dataset:
+    """One tutor run, row t = control step t.
+
+    Attributes:
+      ranges: (T, 8) true sensor values in [0, 1] (no tutor walls) - the ESN input.
+      cues: (T, 2) [right_cue, left_cue] for experiment 2.
+      target: (T,) the tutor's commanded heading, unwrapped [rad] - the ESN target.
+      wheel_commands: (T, 2) left, right wheel speeds sent [rad/s].
+      pose: (T, 3) x [m], y [m], unwrapped heading [rad].
+      loop: (T,) loop in progress (`LOOP_CODES`).
+      next_decision: (T,) the loop the robot will take at the next intersection.
+      stem_passes: steps at which the robot left the stem in +x.
+      decision_steps: steps at which it entered a loop.
+      metadata: robot file and sha256, seed, sequence, steps, timesteps, noise, version.
+    """
+
+    ranges: np.ndarray
+    cues: np.ndarray
+    target: np.ndarray
+    wheel_commands: np.ndarray
+    pose: np.ndarray
+    loop: np.ndarray
+    next_decision: np.ndarray
+    stem_passes: np.ndarray
+    decision_steps: np.ndarray
+    metadata: dict[str, Any]
+
+    @property
+    def steps(self) -> int:
+        return int(self.target.shape[0])
+
+    @property
+    def decisions(self) -> str:
+        """Loop letters in the order taken."""
+        return "".join(LOOP_LETTERS[int(self.loop[s])] for s in self.decision_steps)
+
+    def inputs(self, cues: bool = False) -> np.ndarray:
+        """The ESN input: the 8 sensors, then the 2 cues if asked for."""
+        return np.hstack([self.ranges, self.cues]) if cues else self.ranges
+
+    def save(self, path: str | os.PathLike) -> str:
+        """Writes the dataset atomically; returns the file's sha256."""
+        arrays = {name: getattr(self, name) for name in (*_PER_STEP, *_EVENTS)}
+        metadata = json.dumps({"format": FORMAT, **self.metadata})
+        with atomic_path(path, ".npz") as tmp:
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, metadata=np.array(metadata), **arrays)
+        return file_sha256(path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Dataset:
+        """Reads and validates a dataset file.
+
+        Raises:
+          UsageError: missing, truncated or foreign files, wrong keys, shapes or dtypes.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise UsageError(f"dataset not found: {path} (make one with `robotmaze generate`)")
+        try:
+            with np.load(path, allow_pickle=False) as npz:
+                contents = {name: npz[name] for name in npz.files}
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError) as error:
+            raise UsageError(
+                f"dataset {path} is not a readable .npz file (truncated or foreign?): {error}"
+            ) from None
+        if "metadata" not in contents:
+            raise UsageError(f"dataset {path} has no metadata: not a robotmaze dataset")
+        try:
+            metadata = json.loads(str(contents.pop("metadata")))
+        except json.JSONDecodeError:
+            raise UsageError(f"dataset {path} has unreadable metadata") from None
+        if metadata.pop("format", None) != FORMAT:
+            raise UsageError(f"dataset {path} is not a {FORMAT} file")
+        missing = [name for name in (*_PER_STEP, *_EVENTS) if name not in contents]
+        if missing:
+            raise UsageError(f"dataset {path} lacks {', '.join(missing)}")
+        steps = contents["target"].shape[0] if contents["target"].ndim else -1
+        for name, (kind, tail) in {**_PER_STEP, **_EVENTS}.items():
+            array = contents[name]
+            rows = steps if name in _PER_STEP else array.shape[0] if array.ndim else -1
+            if array.dtype.kind != kind or array.shape != (rows, *tail):
+                raise UsageError(
+                    f"dataset {path}: '{name}' has shape {array.shape} and dtype {array.dtype}, "
+                    f"expected {(rows, *tail)} of kind '{kind}'"
+                )
+        if steps != metadata.get("steps"):
+            raise UsageError(f"dataset {path}: {steps} rows but metadata says {metadata.get('steps')}")
+        return cls(**{name: contents[name] for name in (*_PER_STEP, *_EVENTS)}, metadata=metadata)
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def generate(
+    robot: str | os.PathLike | None = None,
+    *,
+    sequence: str = "RL",
+    steps: int = DEFAULT_STEPS,
+    seed: int = 0,
+    heading_noise_rad: float = DEFAULT_HEADING_NOISE_RAD,
+    progress: bool = True,
+) -> tuple[Dataset, Any]:
+    """Runs the tutor with tutor walls forcing `sequence` and records a dataset.
+
+    Returns:
+      The dataset and the rollout's `Trajectory` (for recordings).
+    """
+    import robotmaze
+    from robotmaze import rollout
+    from robotmaze.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S, load
+    from robotmaze.tutor import BraitenbergTutor
+
+    sequence = parse_sequence(sequence)
+    if heading_noise_rad < 0:
+        raise UsageError(f"heading noise must be >= 0 rad, got {heading_noise_rad}")
+    env = load(robot, seed=seed, time_limit=float("inf"), tutor_walls=True, cues=True,
+               sequence=sequence)  # fmt: skip
+    tutor = BraitenbergTutor(
+        env.task.robot,
+        CONTROL_TIMESTEP_S,
+        heading_noise_rad=heading_noise_rad,
+        random=np.random.default_rng(seed),
+    )
+    log = rollout.run(env, tutor, steps, progress=progress, description="generate")
+    decisions = [e for e in log.events if e.kind == "decision"]
+    loop = np.zeros(steps, np.uint8)
+    next_decision = np.zeros(steps, np.uint8)
+    previous = 0
+    for event in decisions:
+        next_decision[previous : event.step] = LOOP_CODES[event.label]
+        loop[event.step :] = LOOP_CODES[event.label]
+        previous = event.step
+    params = env.task.robot
+    dataset = Dataset(
+        ranges=log.ranges,
+        cues=log.cues,
+        target=log.heading_command,
+        wheel_commands=log.wheel_commands,
+        pose=log.pose,
+        loop=loop,
+        next_decision=next_decision,
+        stem_passes=np.array([e.step for e in log.events if e.kind == "stem_pass"], np.int64),
+        decision_steps=np.array([e.step for e in decisions], np.int64),
+        metadata={
+            "robot": params.name,
+            "robot_file": str(params.path),
+            "robot_sha256": file_sha256(params.path),
+            "seed": seed,
+            "sequence": sequence,
+            "steps": steps,
+            "physics_timestep_s": PHYSICS_TIMESTEP_S,
+            "control_timestep_s": CONTROL_TIMESTEP_S,
+            "heading_noise_rad": heading_noise_rad,
+            "collisions": int(log.collisions.sum()),
+            "decisions": "".join(e.label for e in decisions),
+            "version": robotmaze.__version__,
+        },
+    )
+    return dataset, log
