@@ -83,6 +83,30 @@ def _describe(summary: dict) -> str:
     )
 
 
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from robotmaze import dataset
+
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise UsageError(f"--out must end in .npz, got {out}")
+    data, _ = dataset.generate(
+        args.robot,
+        sequence=args.sequence,
+        steps=args.steps,
+        seed=args.seed,
+        heading_noise_rad=args.heading_noise,
+        progress=not args.quiet,
+    )
+    sha = data.save(out)
+    meta = data.metadata
+    print(
+        f"{data.steps} steps on {meta['robot']}, sequence {meta['sequence']}: "
+        f"{len(meta['decisions'])} decisions, {len(data.stem_passes)} stem passes, "
+        f"{meta['collisions']} collisions\n{out}  sha256 {sha}"
+    )
+    return 0
+
+
 def _cmd_check_robot(args: argparse.Namespace) -> int:
     from robotmaze.robot import check_robot
 
@@ -105,6 +129,13 @@ def _cmd_check_robot(args: argparse.Namespace) -> int:
             print(f"{key:24s} {value}")
         print("ok: follows the robot contract")
     return 0
+
+
+def dataset_defaults() -> dict[str, float]:
+    """Defaults of `robotmaze generate`, from the dataset module."""
+    from robotmaze import dataset
+
+    return {"steps": dataset.DEFAULT_STEPS, "heading_noise_rad": dataset.DEFAULT_HEADING_NOISE_RAD}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -139,6 +170,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_rollout)
+
+    p = sub.add_parser("generate", help="record a tutor dataset (.npz) for training an ESN")
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument(
+        "--sequence", default="RL", help="loops the tutor walls force, repeated (L/R or A/B)"
+    )
+    p.add_argument("--steps", type=_positive_int, default=dataset_defaults()["steps"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--heading-noise",
+        type=float,
+        default=dataset_defaults()["heading_noise_rad"],
+        help="std of noise on the heading sent to the wheels each step [rad]",
+    )
+    p.add_argument("--out", required=True, help="output .npz path")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("check-robot", help="check a robot file against the robot contract")
     p.add_argument("robot", help="robot name or MJCF path")

@@ -93,9 +93,8 @@ class Dataset:
         """Writes the dataset atomically; returns the file's sha256."""
         arrays = {name: getattr(self, name) for name in (*_PER_STEP, *_EVENTS)}
         metadata = json.dumps({"format": FORMAT, **self.metadata})
-        with atomic_path(path, ".npz") as tmp:
-            with open(tmp, "wb") as f:
-                np.savez_compressed(f, metadata=np.array(metadata), **arrays)
+        with atomic_path(path, ".npz") as tmp, open(tmp, "wb") as f:
+            np.savez_compressed(f, metadata=np.array(metadata), **arrays)
         return file_sha256(path)
 
     @classmethod
@@ -136,7 +135,8 @@ class Dataset:
                     f"expected {(rows, *tail)} of kind '{kind}'"
                 )
         if steps != metadata.get("steps"):
-            raise UsageError(f"dataset {path}: {steps} rows but metadata says {metadata.get('steps')}")
+            said = metadata.get("steps")
+            raise UsageError(f"dataset {path}: {steps} rows but its metadata says {said}")
         return cls(**{name: contents[name] for name in (*_PER_STEP, *_EVENTS)}, metadata=metadata)
 
 

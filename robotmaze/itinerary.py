@@ -3,8 +3,9 @@
 The itinerary turns positions into the study's discrete events: a *stem pass* when the
 robot leaves the central stem in +x, a *decision* when it then enters the top ("L", A)
 or the bottom ("R", B) loop, and *off course* when it leaves the figure-eight's path
-(out of the stem backwards, or from one loop into the other without a stem pass). From a requested sequence of letters it also derives what
-the world shows the robot: which tutor walls are switched on, and which cue is lit.
+(out of the stem backwards, or from one loop into the other without a stem pass).
+From a requested sequence of letters it also derives what the world shows the robot:
+which tutor walls are switched on, and which cue is lit.
 
 Tutor walls (REFERENCE.md): deep in a loop (past the loop zone's middle, the paper's
 y < 100 or y > 400) the walls switch for what comes next: the left one closes the

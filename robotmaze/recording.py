@@ -42,7 +42,9 @@ MAP_MARGIN_M = 0.2
 
 WALL_COLOR = (128, 128, 128)
 TRAIL_COLOR = (90, 90, 200, 80)
-ROBOT_COLOR = (40, 40, 40)
+ROBOT_COLOR = (235, 235, 235)
+HEADING_COLOR = (255, 60, 60)
+COMMAND_COLOR = (80, 200, 255)
 TUTOR_WALL_COLOR = (200, 0, 200)
 ZONE_COLORS = {
     "stem": (255, 200, 0, 110),  # the cue zone
@@ -113,7 +115,9 @@ def rollout_blueprint(
             plots,
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline=TIMELINE),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )
 
 
@@ -169,7 +173,7 @@ def _log_static(
         "maze/robot": rr.Points2D.from_fields(
             radii=ROBOT_RADIUS_M, colors=ROBOT_COLOR, draw_order=30.0
         ),
-        "maze/robot/heading": rr.Arrows2D.from_fields(colors=ROBOT_COLOR, draw_order=31.0),
+        "maze/robot/heading": rr.Arrows2D.from_fields(colors=HEADING_COLOR, draw_order=31.0),
         "maze/robot/rays": rr.LineStrips2D.from_fields(radii=RAY_LINE_RADIUS_M, draw_order=20.0),
         "maze/decisions": rr.Points2D.from_fields(radii=DECISION_RADIUS_M, draw_order=25.0),
         "sensors": rr.SeriesLines(
@@ -177,8 +181,8 @@ def _log_static(
             colors=SENSOR_COLORS,
         ),
         "commands/wheels": rr.SeriesLines(names=["left", "right"]),
-        "commands/heading": rr.SeriesLines(names="commanded heading"),
-        "pose/heading": rr.SeriesLines(names="heading"),
+        "commands/heading": rr.SeriesLines(names="commanded heading", colors=COMMAND_COLOR),
+        "pose/heading": rr.SeriesLines(names="heading", colors=HEADING_COLOR),
         "pose/x": rr.SeriesLines(names="x"),
         "pose/y": rr.SeriesLines(names="y"),
         "cues": rr.SeriesLines(names=["right cue", "left cue"]),

@@ -81,6 +81,16 @@ def alternation_accuracy(decisions: str) -> float | None:
     return float(np.mean([a != b for a, b in itertools.pairwise(decisions)]))
 
 
+def first_failure_step(log: Trajectory) -> int | None:
+    """First step with a collision, an off-course move or a repeated (non-alternating)
+    decision; None if there is none."""
+    failures = [int(s) for s in np.flatnonzero(log.collisions)[:1]]
+    failures += [e.step for e in log.events if e.kind == "off_course"][:1]
+    decisions = [e for e in log.events if e.kind == "decision"]
+    failures += [b.step for a, b in itertools.pairwise(decisions) if a.label == b.label][:1]
+    return min(failures, default=None)
+
+
 def summarize(env: control.Environment, log: Trajectory, **extra: Any) -> dict[str, Any]:
     """The rollout's JSON summary (stable keys: steps, collisions, decisions, stem_passes)."""
     itinerary = env.task.itinerary
@@ -94,6 +104,8 @@ def summarize(env: control.Environment, log: Trajectory, **extra: Any) -> dict[s
         "decisions_taken": log.decisions(),
         "decision_steps": decision_steps,
         "alternation_accuracy": alternation_accuracy(completed),
+        "first_failure_step": first_failure_step(log),
+        "off_course": sum(e.kind == "off_course" for e in log.events),
         "robot": env.task.robot.name,
         "robot_file": str(env.task.robot.path),
         "sequence": env.task.sequence,
