@@ -37,22 +37,49 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from robotmaze.tutor import BraitenbergTutor
 
     sequence = parse_sequence(args.sequence)
-    env = load(
-        args.robot,
-        seed=args.seed,
-        time_limit=float("inf"),
-        tutor_walls=args.tutor_walls,
-        sequence=sequence,
-    )
-    policy = BraitenbergTutor(
-        env.task.robot,
-        CONTROL_TIMESTEP_S,
-        heading_noise_rad=args.heading_noise,
-        random=np.random.default_rng(args.seed),
-    )
-    log = rollout.run(env, policy, args.steps, progress=not args.quiet, description="tutor")
+    if args.controller == "esn":
+        from robotmaze.esn import Esn
+        from robotmaze.esn_policy import EsnPolicy
+
+        if not args.model:
+            raise UsageError("--controller esn needs --model PATH (from `robotmaze train`)")
+        model = Esn.load(args.model)
+        start = model.metadata.get("extra", {}).get("closed_loop_start")
+        env = load(
+            args.robot,
+            seed=args.seed,
+            time_limit=float("inf"),
+            cues=model.config.n_inputs == 10,
+            sequence=sequence,
+            start=tuple(start) if start else None,
+        )
+        policy = EsnPolicy(model, env.task.robot, CONTROL_TIMESTEP_S)
+        tutor_walls = False
+    else:
+        env = load(
+            args.robot,
+            seed=args.seed,
+            time_limit=float("inf"),
+            tutor_walls=args.tutor_walls,
+            sequence=sequence,
+        )
+        policy = BraitenbergTutor(
+            env.task.robot,
+            CONTROL_TIMESTEP_S,
+            heading_noise_rad=args.heading_noise,
+            random=np.random.default_rng(args.seed),
+        )
+        tutor_walls = args.tutor_walls
+    log = rollout.run(env, policy, args.steps, progress=not args.quiet, description=args.controller)
+    if args.controller == "esn":
+        log.series["esn/heading"] = log.heading_command.copy()
     summary = rollout.summarize(
-        env, log, controller=args.controller, seed=args.seed, tutor_walls=args.tutor_walls
+        env,
+        log,
+        controller=args.controller,
+        seed=args.seed,
+        tutor_walls=tutor_walls,
+        model=args.model,
     )
     rrd = Path(args.rrd or f"recordings/{args.controller}.rrd")
     recording.write_rollout(
@@ -107,6 +134,35 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from robotmaze import training
+    from robotmaze.files import write_json
+
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise UsageError(f"--out must end in .npz, got {out}")
+    model, result = training.train_file(args.data, args.config, args.seed)
+    model.save(out, extra=result["extra"])
+    report = {
+        "model": str(out),
+        "config": model.config.to_dict(),
+        "seed": args.seed,
+        "train_steps": result["train_steps"],
+        "test_steps": result["test_steps"],
+        "open_loop": result["metrics"],
+        "timings": result["timings"],
+        **{k: result["extra"][k] for k in ("data_sha256", "closed_loop_start")},
+    }
+    write_json(out.with_suffix(".json"), report)
+    m = result["metrics"]
+    print(
+        f"open loop on {result['test_steps']} held-out steps: NRMSE {m['nrmse']:.4f} "
+        f"(range), {m['nrmse_std']:.4f} (std), R2 {m['r2']:.4f}; "
+        f"fit {result['timings']['fit_seconds']:.1f} s\n{out}  (+ {out.with_suffix('.json')})"
+    )
+    return 0
+
+
 def _cmd_check_robot(args: argparse.Namespace) -> int:
     from robotmaze.robot import check_robot
 
@@ -147,7 +203,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("rollout", help="drive the robot headless; write a .rrd and a summary")
-    p.add_argument("--controller", choices=["tutor"], default="tutor")
+    p.add_argument(
+        "--controller",
+        choices=["tutor", "esn"],
+        default="tutor",
+        help="the Braitenberg tutor (with tutor walls) or a trained ESN (without them)",
+    )
+    p.add_argument("--model", help="ESN model .npz (from `robotmaze train`) for --controller esn")
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     p.add_argument("--steps", type=_positive_int, default=10_000, help="control steps")
     p.add_argument("--seed", type=int, default=0)
@@ -187,6 +249,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output .npz path")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)
+
+    p = sub.add_parser("train", help="train an ESN on a tutor dataset; print open-loop scores")
+    p.add_argument("--data", required=True, help="dataset .npz from `robotmaze generate`")
+    p.add_argument(
+        "--config", default="uncued", help="preset (uncued, cued) or a TOML file (default uncued)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="decides every reservoir matrix")
+    p.add_argument("--out", required=True, help="model .npz path (a .json report beside it)")
+    p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("check-robot", help="check a robot file against the robot contract")
     p.add_argument("robot", help="robot name or MJCF path")

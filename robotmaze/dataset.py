@@ -29,6 +29,7 @@ from robotmaze.files import atomic_path
 from robotmaze.itinerary import parse_sequence
 
 DEFAULT_HEADING_NOISE_RAD = 0.1
+DEFAULT_NOISE_CORRELATION_STEPS = 0.0
 DEFAULT_STEPS = 50_000
 FORMAT = "robotmaze.dataset/1"
 # Loop labels as stored: 0 none (before the first decision / after the last), 1 L, 2 R.
@@ -156,6 +157,7 @@ def generate(
     steps: int = DEFAULT_STEPS,
     seed: int = 0,
     heading_noise_rad: float = DEFAULT_HEADING_NOISE_RAD,
+    noise_correlation_steps: float = DEFAULT_NOISE_CORRELATION_STEPS,
     progress: bool = True,
 ) -> tuple[Dataset, Any]:
     """Runs the tutor with tutor walls forcing `sequence` and records a dataset.
@@ -177,6 +179,7 @@ def generate(
         env.task.robot,
         CONTROL_TIMESTEP_S,
         heading_noise_rad=heading_noise_rad,
+        noise_correlation_steps=noise_correlation_steps,
         random=np.random.default_rng(seed),
     )
     log = rollout.run(env, tutor, steps, progress=progress, description="generate")
@@ -209,6 +212,7 @@ def generate(
             "physics_timestep_s": PHYSICS_TIMESTEP_S,
             "control_timestep_s": CONTROL_TIMESTEP_S,
             "heading_noise_rad": heading_noise_rad,
+            "noise_correlation_steps": noise_correlation_steps,
             "collisions": int(log.collisions.sum()),
             "decisions": "".join(e.label for e in decisions),
             "version": robotmaze.__version__,

@@ -19,8 +19,10 @@ Entity paths (all under `prefix` when one is given):
 
 from __future__ import annotations
 
+import contextlib
 import os
 import uuid
+from collections.abc import Iterator
 
 import numpy as np
 import rerun as rr
@@ -73,10 +75,10 @@ def _bp(prefix: str, path: str) -> str:
     return "/" + _join(prefix, path)
 
 
-def rollout_blueprint(
-    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0)
-) -> rrb.Blueprint:
-    """The default layout: the map on the left, the time series on the right.
+def rollout_view(
+    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), name: str | None = None
+) -> rrb.Container:
+    """The layout of one rollout: the map on the left, the time series on the right.
 
     `maze_size` (width, height) [m] sets the initial 2D view bounds. The map view's origin is
     the prefix root so that the y-flip logged at `maze` applies (the 2D view draws +y down).
@@ -109,16 +111,30 @@ def rollout_blueprint(
         rrb.TextDocumentView(name="description", origin=_bp(prefix, "description")),
         rrb.TextLogView(name="events", origin=_bp(prefix, "events")),
     )
+    return rrb.Horizontal(
+        rrb.Vertical(map_view, texts, row_shares=[4, 1]),
+        plots,
+        column_shares=[3, 2],
+        name=name or prefix or "rollout",
+    )
+
+
+def blueprint(*views: rrb.Container | rrb.View) -> rrb.Blueprint:
+    """A blueprint with `views` as tabs (one view: no tabs), panels folded away."""
+    root = views[0] if len(views) == 1 else rrb.Tabs(*views)
     return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(map_view, texts, row_shares=[4, 1]),
-            plots,
-            column_shares=[3, 2],
-        ),
+        root,
         rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
     )
+
+
+def rollout_blueprint(
+    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0)
+) -> rrb.Blueprint:
+    """The default blueprint of a one-rollout recording (see `rollout_view`)."""
+    return blueprint(rollout_view(prefix, maze_size=maze_size))
 
 
 def _log_static(
@@ -343,6 +359,33 @@ def log_rollout(
     _log_events(rec, trajectory, prefix)
 
 
+@contextlib.contextmanager
+def recording_file(
+    path: str | os.PathLike,
+    default_blueprint: rrb.Blueprint,
+    *,
+    application_id: str = "robotmaze",
+    recording_name: str = "rollout",
+    recording_id: str | None = None,
+) -> Iterator[rr.RecordingStream]:
+    """A dedicated recording stream saved to `path` when the block ends without error.
+
+    The global stream is left alone. The data goes to a temporary file next to `path`,
+    which replaces `path` only once complete (the file sink's footer written), so an
+    interrupted run never leaves a truncated recording behind. `recording_id` defaults to
+    a fresh UUID.
+    """
+    rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4())
+    with atomic_path(path, ".rrd") as tmp:
+        try:
+            rec.save(tmp, default_blueprint=default_blueprint)
+            rec.send_recording_name(recording_name)
+            yield rec
+            rec.flush()
+        finally:
+            rec.disconnect()  # Closes the file sink, which writes the footer.
+
+
 def write_rollout(
     path: str | os.PathLike,
     layout: MazeLayout,
@@ -354,19 +397,12 @@ def write_rollout(
     prefix: str = "",
     recording_id: str | None = None,
 ) -> None:
-    """Writes one rollout, with its default blueprint, to the `.rrd` file at `path`.
-
-    Uses a dedicated recording stream (the global one is left alone). The data goes to a
-    temporary file next to `path`, which replaces `path` only once complete, so an
-    interrupted run never leaves a truncated recording behind. `recording_id` defaults to
-    a fresh UUID.
-    """
-    rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4())
-    with atomic_path(path, ".rrd") as tmp:
-        try:
-            rec.save(tmp, default_blueprint=rollout_blueprint(prefix, maze_size=layout.size))
-            rec.send_recording_name(recording_name)
-            log_rollout(rec, layout, trajectory, prefix=prefix, description=description)
-            rec.flush()
-        finally:
-            rec.disconnect()  # Closes the file sink, which writes the footer.
+    """Writes one rollout, with its default blueprint, to the `.rrd` file at `path`."""
+    with recording_file(
+        path,
+        rollout_blueprint(prefix, maze_size=layout.size),
+        application_id=application_id,
+        recording_name=recording_name,
+        recording_id=recording_id,
+    ) as rec:
+        log_rollout(rec, layout, trajectory, prefix=prefix, description=description)

@@ -19,6 +19,9 @@ from tqdm import tqdm
 from robotmaze.errors import UsageError
 from robotmaze.trajectory import Trajectory
 
+# A loop of the 8 takes about 380 control steps: this long without a stem pass is a stall.
+STALL_STEPS = 1_000
+
 
 class Policy(Protocol):
     """What `run` drives the robot with."""
@@ -82,9 +85,11 @@ def alternation_accuracy(decisions: str) -> float | None:
 
 
 def first_failure_step(log: Trajectory) -> int | None:
-    """First step with a collision, an off-course move or a repeated (non-alternating)
-    decision; None if there is none."""
+    """First step with a collision, an off-course move, a repeated (non-alternating)
+    decision, or no stem pass for `STALL_STEPS` (circling, stuck); None if none."""
     failures = [int(s) for s in np.flatnonzero(log.collisions)[:1]]
+    passes = [0, *(e.step for e in log.events if e.kind == "stem_pass"), log.steps]
+    failures += [a + STALL_STEPS for a, b in itertools.pairwise(passes) if b - a > STALL_STEPS][:1]
     failures += [e.step for e in log.events if e.kind == "off_course"][:1]
     decisions = [e for e in log.events if e.kind == "decision"]
     failures += [b.step for a, b in itertools.pairwise(decisions) if a.label == b.label][:1]

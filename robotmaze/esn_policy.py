@@ -1,0 +1,53 @@
+"""The trained ESN as a policy: sensors (and cues) in, a heading out, wheels turning.
+
+Each control step the ESN reads the observed `ranges` (and, for a cued ESN, `cues`),
+advances its reservoir one step and outputs the heading it learnt from the tutor; that
+heading goes through the same heading-to-wheels conversion as the tutor's
+(`drive.wheel_speeds`, error wrapped to [-pi, pi]). The reservoir is not reset between
+episodes unless asked: in the study the closed loop starts where training ended, with
+the reservoir state carried over.
+"""
+
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+
+from robotmaze import drive
+from robotmaze.esn import Esn
+from robotmaze.robot import RobotParams
+
+
+class EsnPolicy:
+    """A policy: observation -> (left, right) wheel speeds [rad/s].
+
+    Attributes:
+      heading_command: the ESN's last output [rad].
+    """
+
+    def __init__(self, esn: Esn, robot: RobotParams, control_timestep: float) -> None:
+        """Wraps a fitted ESN; it takes cues as inputs if it was built with 10 inputs."""
+        if not esn.is_fitted:
+            raise ValueError("the ESN is not trained: fit it or load a trained model")
+        self.esn = esn
+        self.robot = robot
+        self.control_timestep = control_timestep
+        self.uses_cues = esn.config.n_inputs == 10
+        self.heading_command = 0.0
+
+    def reset(self, observation: collections.OrderedDict) -> None:
+        """Keeps the reservoir state (see the module docstring)."""
+        self.heading_command = float(observation["pose"][2])
+
+    def inputs(self, observation: collections.OrderedDict) -> np.ndarray:
+        """The ESN input vector for an observation."""
+        if self.uses_cues:
+            return np.concatenate([observation["ranges"], observation["cues"]])
+        return observation["ranges"]
+
+    def __call__(self, observation: collections.OrderedDict) -> np.ndarray:
+        self.heading_command = self.esn.step(self.inputs(observation))
+        return drive.wheel_speeds(
+            self.heading_command, float(observation["pose"][2]), self.robot, self.control_timestep
+        )

@@ -1,0 +1,103 @@
+"""Tune the uncued ESN for closed-loop driving in the physical maze (Optuna TPE).
+
+The paper tuned for open-loop NRMSE (hyperopt; the authors' code: Optuna TPE). In
+physics the open-loop error transfers (NRMSE ~0.02 with the paper's table) but the
+closed loop does not, so the objective here is closed-loop: how long each trained ESN
+drives alone, from where training ended, before its first collision, off-course move or
+repeated decision (as a fraction of `--closed-loop-steps`), averaged over `--seeds`
+reservoirs; open-loop NRMSE breaks ties. The first trial is the paper's table.
+
+    python scripts/tune.py --trials 60 --out results/tuning.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, help="tutor dataset (default: generate one)")
+    parser.add_argument("--trials", type=int, default=60)
+    parser.add_argument("--seeds", type=int, default=2, help="reservoirs per trial")
+    parser.add_argument("--closed-loop-steps", type=int, default=3000)
+    parser.add_argument("--out", type=Path, default=Path("results/tuning.json"))
+    parser.add_argument("--sampler-seed", type=int, default=0)
+    args = parser.parse_args()
+
+    import optuna
+
+    import robotmaze
+    from robotmaze import dataset, esn, rollout
+    from robotmaze.esn_policy import EsnPolicy
+    from robotmaze.files import write_json
+    from robotmaze.task import CONTROL_TIMESTEP_S
+
+    if args.data:
+        data = dataset.Dataset.load(args.data)
+    else:
+        data, _ = dataset.generate(seed=0)
+    base = esn.load_config("uncued")
+    history: list[dict] = []
+
+    def objective(trial: optuna.Trial) -> float:
+        config = dataclasses.replace(
+            base,
+            spectral_radius=trial.suggest_float("spectral_radius", 0.3, 2.0),
+            leak_rate=trial.suggest_float("leak_rate", 0.005, 0.3, log=True),
+            input_scaling=trial.suggest_float("input_scaling", 0.2, 5.0, log=True),
+            ridge=trial.suggest_float("ridge", 1e-9, 1.0, log=True),
+            noise=trial.suggest_float("noise", 1e-5, 3e-2, log=True),
+            noise_placement=trial.suggest_categorical(
+                "noise_placement", ["pre_activation", "post_leak"]
+            ),
+            bias_scaling=trial.suggest_categorical("bias_scaling", [0.0, 1.0]),
+            train_steps=trial.suggest_categorical("train_steps", [8000, 20000, 40000]),
+        )
+        scores, nrmses, runs = [], [], []
+        started = time.perf_counter()
+        for seed in range(args.seeds):
+            model, result = esn.train_and_evaluate(data.inputs(), data.target, config, seed)
+            env = robotmaze.load(
+                time_limit=float("inf"), start=tuple(data.pose[config.train_steps])
+            )
+            policy = EsnPolicy(model, env.task.robot, CONTROL_TIMESTEP_S)
+            log = rollout.run(env, policy, args.closed_loop_steps, progress=False)
+            summary = rollout.summarize(env, log)
+            failure = summary["first_failure_step"]
+            scores.append(args.closed_loop_steps if failure is None else failure)
+            nrmses.append(result["metrics"]["nrmse"])
+            runs.append(summary["decisions"])
+        score = float(np.mean(scores)) / args.closed_loop_steps - 0.01 * float(np.mean(nrmses))
+        history.append(
+            {"trial": trial.number, "params": trial.params, "score": score,
+             "survived_steps": scores, "nrmse": nrmses, "decisions": runs,
+             "seconds": time.perf_counter() - started}
+        )  # fmt: skip
+        print(json.dumps(history[-1]), flush=True)
+        write_json(args.out, {"trials": history, "best": max(history, key=lambda h: h["score"])})
+        return score
+
+    study = optuna.create_study(
+        direction="maximize", sampler=optuna.samplers.TPESampler(seed=args.sampler_seed)
+    )
+    study.enqueue_trial(
+        {"spectral_radius": base.spectral_radius, "leak_rate": base.leak_rate,
+         "input_scaling": base.input_scaling, "ridge": base.ridge, "noise": base.noise,
+         "noise_placement": "post_leak", "bias_scaling": 0.0, "train_steps": 8000}
+    )  # fmt: skip
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study.optimize(objective, n_trials=args.trials)
+    print("best", study.best_params, study.best_value)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
