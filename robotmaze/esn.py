@@ -6,7 +6,9 @@ output the tutor's heading. One time step is one control step. The reservoir upd
 
     x[t+1] = (1 - lr) x[t] + lr tanh(W x[t] + Win u[t+1] + b) + noise xi[t+1],  xi ~ N(0, I)
 
-and the output is y[t] = Wout . x[t] + c.
+and the output is y[t] = Wout . [u[t]; x[t]] + c: the paper's readout sees the inputs as well
+as the reservoir ("X is the concatenation of 1, the input and the neurons activation
+vectors"; `input_to_readout = true`, the default), or only x[t] (`input_to_readout = false`).
 
 ReservoirPy 0.4 differs from the 0.3 the authors used, and this module says which it follows:
 
@@ -101,6 +103,7 @@ class EsnConfig:
       warmup: steps discarded from the start of training before the readout is fitted.
       train_steps: training block length [steps]; the reference trains on the first block
         and tests on the rest.
+      input_to_readout: the readout sees [u; x] (the paper's equation) rather than x alone.
     """
 
     spectral_radius: float
@@ -117,6 +120,7 @@ class EsnConfig:
     bias_scaling: float = 0.0
     warmup: int = 800
     train_steps: int = 8000
+    input_to_readout: bool = True
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
@@ -164,6 +168,10 @@ def _typed_value(name: str, value: Any, annotation: str) -> Any:
         if isinstance(value, int) and not isinstance(value, bool):
             return value
         raise UsageError(f"ESN config key {name!r} must be an integer, got {value!r}")
+    if annotation == "bool":
+        if isinstance(value, bool):
+            return value
+        raise UsageError(f"ESN config key {name!r} must be true or false, got {value!r}")
     if annotation == "str":
         if isinstance(value, str):
             return value
@@ -482,7 +490,7 @@ class Esn:
         self.reservoir.reset()
         states = self.reservoir.run(x[:steps])
         readout = Ridge(ridge=self.config.ridge, fit_bias=True)
-        readout.fit(states, y[:steps], warmup=self.config.warmup)
+        readout.fit(self._features(x[:steps], states), y[:steps], warmup=self.config.warmup)
         self._set_readout(readout)
         return self
 
@@ -503,9 +511,10 @@ class Esn:
         w = self._fitted_weights()
         x = _as_inputs(inputs, self.config.n_inputs)
         states = self.reservoir.run(x)
+        features = self._features(x, states)
         outputs = np.empty(len(states))
-        for t, s in enumerate(states):  # The same dot product as `step` (BLAS gemv/gemm
-            outputs[t] = s @ w  # would differ from it in the last bits).
+        for t, f in enumerate(features):  # The same dot product as `step` (BLAS gemv/gemm
+            outputs[t] = f @ w  # would differ from it in the last bits).
         return outputs + self._c, states
 
     def step(self, u: np.ndarray) -> float:
@@ -523,7 +532,18 @@ class Esn:
         if u.shape != (self.config.n_inputs,):
             raise UsageError(f"ESN input must have shape ({self.config.n_inputs},), got {u.shape}")
         s = self.reservoir.step(u)
+        if self.config.input_to_readout:
+            s = np.concatenate([u, s.ravel()])
         return float(s @ w + self._c)
+
+    def _features(self, inputs: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """What the readout sees for each row: [u; x] or x (see `input_to_readout`)."""
+        return np.hstack([inputs, states]) if self.config.input_to_readout else states
+
+    @property
+    def n_features(self) -> int:
+        """Length of the readout's input vector."""
+        return self.config.units + (self.config.n_inputs if self.config.input_to_readout else 0)
 
     def _fitted_readout(self) -> Ridge:
         if self.readout is None:
@@ -555,7 +575,7 @@ class Esn:
         """Writes the trained network to one .npz file, atomically.
 
         The file holds W as CSR parts (W_data, W_indices, W_indptr, W_shape), Win, bias,
-        Wout (units, 1), readout_bias (1,), the current state, and `metadata`: a JSON string
+        Wout (features, 1): features = units, plus n_inputs with input_to_readout, readout_bias (1,), the current state, and `metadata`: a JSON string
         with the format name and version, config, seed, n_inputs, units, ReservoirPy and
         robotmaze versions, the noise generator's state (so a loaded model continues with
         the same noise) and `extra`.
@@ -639,7 +659,8 @@ class Esn:
             raise UsageError(f"{source}: metadata units/n_inputs disagree with its config")
         n, m = config.units, config.n_inputs
         w = _csr_from_parts(arrays, n, source)
-        dense_shapes = {"Win": (n, m), "bias": (n,), "Wout": (n, 1), "readout_bias": (1,)}
+        features = n + (m if config.input_to_readout else 0)
+        dense_shapes = {"Win": (n, m), "bias": (n,), "Wout": (features, 1), "readout_bias": (1,)}
         dense_shapes["state"] = (n,)
         for key, shape in dense_shapes.items():
             _check_array(arrays[key], key, shape, "f", source)
@@ -667,7 +688,7 @@ class Esn:
         readout = Ridge(
             ridge=config.ridge, fit_bias=True, Wout=arrays["Wout"], bias=arrays["readout_bias"]
         )
-        readout.initialize(np.zeros((1, n)))
+        readout.initialize(np.zeros((1, features)))
         esn = cls.__new__(cls)
         esn._setup(config, _check_seed(seed, source), reservoir, readout)
         esn.metadata = meta
