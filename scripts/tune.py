@@ -50,15 +50,18 @@ def main() -> int:
     def objective(trial: optuna.Trial) -> float:
         config = dataclasses.replace(
             base,
+            units=trial.suggest_categorical("units", [1000, 1400]),
             spectral_radius=trial.suggest_float("spectral_radius", 0.3, 2.0),
-            leak_rate=trial.suggest_float("leak_rate", 0.005, 0.3, log=True),
+            leak_rate=trial.suggest_float("leak_rate", 0.005, 0.5, log=True),
             input_scaling=trial.suggest_float("input_scaling", 0.2, 5.0, log=True),
-            ridge=trial.suggest_float("ridge", 1e-9, 1.0, log=True),
-            noise=trial.suggest_float("noise", 1e-5, 3e-2, log=True),
+            input_connectivity=trial.suggest_float("input_connectivity", 0.05, 0.5, log=True),
+            ridge=trial.suggest_float("ridge", 1e-9, 10.0, log=True),
+            noise=trial.suggest_float("noise", 1e-6, 3e-2, log=True),
             noise_placement=trial.suggest_categorical(
                 "noise_placement", ["pre_activation", "post_leak"]
             ),
             bias_scaling=trial.suggest_categorical("bias_scaling", [0.0, 1.0]),
+            input_to_readout=trial.suggest_categorical("input_to_readout", [False, True]),
             train_steps=trial.suggest_categorical("train_steps", [8000, 20000, 40000]),
         )
         scores, nrmses, runs = [], [], []
@@ -88,10 +91,27 @@ def main() -> int:
     study = optuna.create_study(
         direction="maximize", sampler=optuna.samplers.TPESampler(seed=args.sampler_seed)
     )
+    # The paper's table, then the authors' code's settings (model_RL_no_cues.json).
     study.enqueue_trial(
-        {"spectral_radius": base.spectral_radius, "leak_rate": base.leak_rate,
-         "input_scaling": base.input_scaling, "ridge": base.ridge, "noise": base.noise,
-         "noise_placement": "post_leak", "bias_scaling": 0.0, "train_steps": 8000}
+        {
+            "units": 1400,
+            "spectral_radius": base.spectral_radius,
+            "leak_rate": base.leak_rate,
+            "input_scaling": 1.0,
+            "input_connectivity": 0.2,
+            "ridge": base.ridge,
+            "noise": 1e-2,
+            "noise_placement": "post_leak",
+            "bias_scaling": 0.0,
+            "input_to_readout": False,
+            "train_steps": 8000,
+        }
+    )
+    study.enqueue_trial(
+        {"units": 1000, "spectral_radius": 1.65, "leak_rate": 0.04, "input_scaling": 1.0,
+         "input_connectivity": 0.09, "ridge": 4e-3, "noise": 1e-6,
+         "noise_placement": "pre_activation", "bias_scaling": 0.0, "input_to_readout": False,
+         "train_steps": 8000}
     )  # fmt: skip
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study.optimize(objective, n_trials=args.trials)

@@ -387,4 +387,5 @@ def test_preset_files_are_package_data():
     assert sorted(p.name for p in presets.glob("esn_*.toml")) == [
         "esn_cued.toml",
         "esn_uncued.toml",
+        "esn_uncued_code.toml",
     ]
