@@ -575,7 +575,8 @@ class Esn:
         """Writes the trained network to one .npz file, atomically.
 
         The file holds W as CSR parts (W_data, W_indices, W_indptr, W_shape), Win, bias,
-        Wout (features, 1): features = units, plus n_inputs with input_to_readout, readout_bias (1,), the current state, and `metadata`: a JSON string
+        Wout (features, 1) (features = units, plus n_inputs with input_to_readout),
+        readout_bias (1,), the current state, and `metadata`: a JSON string
         with the format name and version, config, seed, n_inputs, units, ReservoirPy and
         robotmaze versions, the noise generator's state (so a loaded model continues with
         the same noise) and `extra`.
