@@ -253,7 +253,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train an ESN on a tutor dataset; print open-loop scores")
     p.add_argument("--data", required=True, help="dataset .npz from `robotmaze generate`")
     p.add_argument(
-        "--config", default="uncued", help="preset (uncued, cued) or a TOML file (default uncued)"
+        "--config",
+        default="uncued_physics",
+        help="preset (uncued_physics: tuned for the physical maze, the default; uncued, cued: "
+        "the paper's table; uncued_code: the authors' code) or a TOML file",
     )
     p.add_argument("--seed", type=int, default=0, help="decides every reservoir matrix")
     p.add_argument("--out", required=True, help="model .npz path (a .json report beside it)")

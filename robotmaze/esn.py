@@ -55,7 +55,7 @@ from robotmaze.files import atomic_path
 
 N_SENSORS = 8  # Rangefinder inputs; any further input columns are cues.
 NOISE_PLACEMENTS = ("post_leak", "pre_activation")
-PRESET_NAMES = ("uncued", "cued", "uncued_code")
+PRESET_NAMES = ("uncued", "cued", "uncued_code", "uncued_physics")
 MODEL_FORMAT = "robotmaze.esn"  # `format` entry of a saved model's metadata.
 MODEL_FORMAT_VERSION = 1
 _MODEL_KEYS = (

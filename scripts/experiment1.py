@@ -24,7 +24,9 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=50_000, help="tutor dataset length")
     parser.add_argument("--closed-loop-steps", type=int, default=7_000)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--config", default="uncued", help="ESN preset or TOML file")
+    parser.add_argument(
+        "--config", default="uncued_physics", help="ESN preset or TOML file (default: tuned)"
+    )
     parser.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     parser.add_argument("--seed", type=int, default=0, help="data seed and first ESN seed")
     parser.add_argument("--data", type=Path, help="use this dataset instead of generating one")

@@ -388,4 +388,5 @@ def test_preset_files_are_package_data():
         "esn_cued.toml",
         "esn_uncued.toml",
         "esn_uncued_code.toml",
+        "esn_uncued_physics.toml",
     ]
