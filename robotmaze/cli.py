@@ -29,6 +29,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _npz_path(text: str) -> Path:
+    path = Path(text)
+    if path.suffix != ".npz":
+        raise argparse.ArgumentTypeError(f"must end in .npz, got {text!r}")
+    return path
+
+
 def _cmd_rollout(args: argparse.Namespace) -> int:
     from robotmaze import recording, rollout
     from robotmaze.files import write_json
@@ -113,9 +120,7 @@ def _describe(summary: dict) -> str:
 def _cmd_generate(args: argparse.Namespace) -> int:
     from robotmaze import dataset
 
-    out = Path(args.out)
-    if out.suffix != ".npz":
-        raise UsageError(f"--out must end in .npz, got {out}")
+    out = args.out
     data, _ = dataset.generate(
         args.robot,
         sequence=args.sequence,
@@ -138,9 +143,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from robotmaze import training
     from robotmaze.files import write_json
 
-    out = Path(args.out)
-    if out.suffix != ".npz":
-        raise UsageError(f"--out must end in .npz, got {out}")
+    out = args.out
     model, result = training.train_file(args.data, args.config, args.seed)
     model.save(out, extra=result["extra"])
     report = {
@@ -246,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=dataset_defaults()["heading_noise_rad"],
         help="std of noise on the heading sent to the wheels each step [rad]",
     )
-    p.add_argument("--out", required=True, help="output .npz path")
+    p.add_argument("--out", required=True, type=_npz_path, help="output .npz path")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)
 
@@ -259,7 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
         "the paper's table; uncued_code: the authors' code) or a TOML file",
     )
     p.add_argument("--seed", type=int, default=0, help="decides every reservoir matrix")
-    p.add_argument("--out", required=True, help="model .npz path (a .json report beside it)")
+    p.add_argument(
+        "--out", required=True, type=_npz_path, help="model .npz path (a .json report beside it)"
+    )
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("check-robot", help="check a robot file against the robot contract")
