@@ -103,6 +103,7 @@ def summarize(
             "alternating_runs": sum(c["alternates"] for c in closed),
             "decisions": [c["decisions"] for c in closed],
             "first_failure_step": [c["first_failure_step"] for c in closed],
+            "first_failure_kind": [c["first_failure_kind"] for c in closed],
             "collisions": [c["collisions"] for c in closed],
             "alternation_accuracy": [c["alternation_accuracy"] for c in closed],
             "steps": closed[0]["steps"] if closed else 0,
@@ -143,13 +144,14 @@ def markdown_table(results: dict[str, Any]) -> str:
         "# Experiment 1: open loop\n\n" + "\n".join(rows) + "\n\n# Closed loop\n\n"
         f"{cl['alternating_runs']} of {cl['runs']} runs alternate for {cl['steps']} steps "
         "with no collision, no repeated decision and no off-course move.\n\n"
-        "| seed | decisions | first failure step | collisions |\n|---|---|---|---|\n"
+        "| seed | decisions | first failure | collisions |\n|---|---|---|---|\n"
         + "\n".join(
-            f"| {seed} | {d or '-'} | {f if f is not None else 'none'} | {c} |"
-            for seed, d, f, c in zip(
+            f"| {seed} | {d or '-'} | {f'{k} at step {f}' if f is not None else 'none'} | {c} |"
+            for seed, d, f, k, c in zip(
                 results["seeds"],
                 cl["decisions"],
                 cl["first_failure_step"],
+                cl["first_failure_kind"],
                 cl["collisions"],
                 strict=True,
             )

@@ -84,15 +84,19 @@ def alternation_accuracy(decisions: str) -> float | None:
     return float(np.mean([a != b for a, b in itertools.pairwise(decisions)]))
 
 
-def first_failure_step(log: Trajectory) -> int | None:
-    """First step with a collision, an off-course move, a repeated (non-alternating)
-    decision, or no stem pass for `STALL_STEPS` (circling, stuck); None if none."""
-    failures = [int(s) for s in np.flatnonzero(log.collisions)[:1]]
-    passes = [0, *(e.step for e in log.events if e.kind == "stem_pass"), log.steps]
-    failures += [a + STALL_STEPS for a, b in itertools.pairwise(passes) if b - a > STALL_STEPS][:1]
-    failures += [e.step for e in log.events if e.kind == "off_course"][:1]
+def first_failure(log: Trajectory) -> tuple[int, str] | None:
+    """The first failure as (step, kind), kind one of "collision", "off_course",
+    "repeated_decision" (two loops alike in a row) or "stall" (no stem pass for
+    `STALL_STEPS`: circling, stuck); None if there is none."""
+    failures = [(int(s), "collision") for s in np.flatnonzero(log.collisions)[:1]]
+    failures += [(e.step, "off_course") for e in log.events if e.kind == "off_course"][:1]
     decisions = [e for e in log.events if e.kind == "decision"]
-    failures += [b.step for a, b in itertools.pairwise(decisions) if a.label == b.label][:1]
+    repeats = [b.step for a, b in itertools.pairwise(decisions) if a.label == b.label]
+    failures += [(step, "repeated_decision") for step in repeats[:1]]
+    passes = [0, *(e.step for e in log.events if e.kind == "stem_pass"), log.steps]
+    failures += [
+        (a + STALL_STEPS, "stall") for a, b in itertools.pairwise(passes) if b - a > STALL_STEPS
+    ][:1]
     return min(failures, default=None)
 
 
@@ -101,6 +105,7 @@ def summarize(env: control.Environment, log: Trajectory, **extra: Any) -> dict[s
     itinerary = env.task.itinerary
     completed = "".join(itinerary.completed)
     decision_steps = [e.step for e in log.events if e.kind == "decision"]
+    failure = first_failure(log)
     return {
         "steps": log.steps,
         "collisions": int(log.collisions.sum()),
@@ -109,7 +114,8 @@ def summarize(env: control.Environment, log: Trajectory, **extra: Any) -> dict[s
         "decisions_taken": log.decisions(),
         "decision_steps": decision_steps,
         "alternation_accuracy": alternation_accuracy(completed),
-        "first_failure_step": first_failure_step(log),
+        "first_failure_step": failure[0] if failure else None,
+        "first_failure_kind": failure[1] if failure else None,
         "off_course": sum(e.kind == "off_course" for e in log.events),
         "robot": env.task.robot.name,
         "robot_file": str(env.task.robot.path),
