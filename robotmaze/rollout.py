@@ -10,6 +10,7 @@ they were detected.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -40,8 +41,12 @@ def run(
     *,
     progress: bool = True,
     description: str = "rollout",
+    observer: Callable[[int], None] | None = None,
 ) -> Trajectory:
     """Resets `env` and runs `policy` for `steps` control steps.
+
+    `observer(t)`, if given, is called right after the policy acted at step t (before the
+    physics step), to record what the trajectory does not hold (e.g. reservoir states).
 
     Returns:
       The trajectory; `env.task` keeps the itinerary (decisions, completed loops).
@@ -59,6 +64,8 @@ def run(
         obs = timestep.observation
         origins, directions = physics.rays()
         action = policy(obs)
+        if observer is not None:
+            observer(t)
         log.pose[t] = obs["pose"]
         log.ranges[t] = obs["ranges"]
         log.cues[t] = obs["cues"]
