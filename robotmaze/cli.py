@@ -166,6 +166,32 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_analyse(args: argparse.Namespace) -> int:
+    from robotmaze import analysis
+
+    results = analysis.analyse(
+        args.model,
+        steps=args.steps,
+        rrd=args.rrd,
+        out=args.out,
+        figures_dir=args.figures,
+        robot=args.robot,
+        seed=args.seed,
+        progress=not args.quiet,
+    )
+    d, p = results["decoding"], results["pca"]
+    print(
+        f"next decision decoded from reservoir states: SVM {d['svm_states']:.2f}, "
+        f"KNN {d['knn_states']:.2f}; from the 8 sensors: SVM {d['svm_sensors']:.2f}, "
+        f"KNN {d['knn_sensors']:.2f} ({d['samples']} stem states, split by loop)\n"
+        f"decodable {d['decodable_after_steps']} steps after the previous decision; "
+        f"PCA explained variance {[round(v, 3) for v in p['explained_variance'][:3]]}, "
+        f"PC1-PC2 linear separability {p['separability']['pc12_linear_accuracy']:.3f}\n"
+        f"{args.out}" + (f"  {args.rrd}" if args.rrd else "")
+    )
+    return 0
+
+
 def _cmd_check_robot(args: argparse.Namespace) -> int:
     from robotmaze.robot import check_robot
 
@@ -266,6 +292,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", required=True, type=_npz_path, help="model .npz path (a .json report beside it)"
     )
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser(
+        "analyse", help="PCA of the reservoir and decoding of the next decision (closed loop)"
+    )
+    p.add_argument("--model", required=True, help="ESN model .npz from `robotmaze train`")
+    p.add_argument("--steps", type=_positive_int, default=7_200, help="closed-loop steps")
+    p.add_argument("--rrd", help="also write a Rerun recording here")
+    p.add_argument("--out", default="results/analysis.json", help="results JSON path")
+    p.add_argument("--figures", default="results", help="folder for the PNG figures")
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_analyse)
 
     p = sub.add_parser("check-robot", help="check a robot file against the robot contract")
     p.add_argument("robot", help="robot name or MJCF path")

@@ -32,6 +32,12 @@ def main() -> int:
     parser.add_argument("--data", type=Path, help="use this dataset instead of generating one")
     parser.add_argument("--out", type=Path, default=Path("results/experiment1.json"))
     parser.add_argument("--rrd", type=Path, default=Path("recordings/experiment1.rrd"))
+    parser.add_argument(
+        "--analysis-steps",
+        type=int,
+        default=7_200,
+        help="closed-loop steps for the reservoir analysis of the best run (0: skip it)",
+    )
     args = parser.parse_args()
 
     from joblib import Parallel, delayed
@@ -80,9 +86,11 @@ def main() -> int:
         {"generate_s": generated - started, "runs_s": finished - generated,
          "workers": args.workers},
     )  # fmt: skip
+    ranked = sorted(runs, key=experiment1.score)
+    if args.analysis_steps > 0:
+        results["analysis"] = _analyse_best(data, config, ranked[-1].seed, args)
     write_json(args.out, results)
     args.out.with_suffix(".md").write_text(experiment1.markdown_table(results))
-    ranked = sorted(runs, key=experiment1.score)
     import robotmaze
 
     layout = robotmaze.load(args.robot).task.layout
@@ -96,6 +104,27 @@ def main() -> int:
         f"({finished - started:.0f} s)"
     )
     return 0
+
+
+def _analyse_best(data, config, seed: int, args: argparse.Namespace) -> dict:
+    """PCA and decoding (`robotmaze analyse`) of the best run's ESN, retrained from its seed."""
+    import tempfile
+
+    from robotmaze import analysis, training
+
+    model, result = training.train(data, config, seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "best.npz"
+        model.save(path, extra=result["extra"])
+        found = analysis.analyse(
+            path,
+            steps=args.analysis_steps,
+            rrd=args.rrd.with_name("analysis.rrd"),
+            out=args.out.with_name("analysis.json"),
+            figures_dir=args.out.parent,
+            robot=args.robot,
+        )
+    return {"seed": seed, "pca": found["pca"], "decoding": found["decoding"]}
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -55,7 +56,7 @@ def main() -> int:
         viewer = subprocess.Popen(
             [rerun, "--headless", "--bind", "127.0.0.1", "--port", str(port),
              "--window-size", args.window_size, "--hide-welcome-screen"],
-            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
         )  # fmt: skip
         try:
             client = _connect(ViewerClient, f"rerun+http://127.0.0.1:{port}/proxy", viewer)
@@ -78,7 +79,8 @@ def main() -> int:
                 for report in view.reports:
                     print(f"view {view.name!r}: {report.severity}: {report.summary}")
         finally:
-            viewer.terminate()
+            # The `rerun` entry point starts the viewer binary as a child: end the group.
+            os.killpg(viewer.pid, signal.SIGTERM)
             viewer.wait(timeout=10)
     print(args.out)
     return 0

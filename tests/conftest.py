@@ -16,3 +16,23 @@ def rerun_env(tmp_path):
         path.mkdir()
         env[name] = str(path)
     return env
+
+
+@pytest.fixture(scope="session")
+def tutor_data_50k():
+    """The experiment-1 tutor dataset (50,000 steps, seed 0): about 15 s to make."""
+    from robotmaze import dataset
+
+    data, _ = dataset.generate(steps=50_000, seed=0, progress=False)
+    return data
+
+
+@pytest.fixture(scope="session")
+def physics_model_path(tutor_data_50k, tmp_path_factory):
+    """A model file (`uncued_physics`, seed 0) that alternates in closed loop."""
+    from robotmaze import esn, training
+
+    model, result = training.train(tutor_data_50k, esn.load_config("uncued_physics"), 0)
+    path = tmp_path_factory.mktemp("model") / "model.npz"
+    model.save(path, extra=result["extra"])
+    return path

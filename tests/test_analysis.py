@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import rerun.chunk as rrc
 
-from robotmaze import analysis, dataset, esn, rollout, training
+from robotmaze import analysis, esn, rollout
 from robotmaze.errors import UsageError
 from robotmaze.esn import Esn
 
@@ -23,13 +23,9 @@ SYNTHETIC_DELAY_STEPS = 20  # The synthetic feature announces the next decision 
 
 
 @pytest.fixture(scope="module")
-def model_path(tmp_path_factory):
-    """A trained model file that alternates in closed loop."""
-    data, _ = dataset.generate(steps=50_000, seed=0, progress=False)
-    model, result = training.train(data, esn.load_config("uncued_physics"), 0)
-    path = tmp_path_factory.mktemp("analysis") / "model.npz"
-    model.save(path, extra=result["extra"])
-    return path
+def model_path(physics_model_path):
+    """A trained model file that alternates in closed loop (see conftest)."""
+    return physics_model_path
 
 
 @pytest.fixture(scope="module")
@@ -188,3 +184,24 @@ def test_analyse_writes_results_figures_and_recording(model_path, tmp_path):
         "/run/maze/predicted",
         "/run/maze/robot",
     } <= paths
+
+
+def test_analyse_command(model_path, tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "analysis.json"
+    result = subprocess.run(
+        [sys.executable, "-m", "robotmaze", "analyse", "--model", str(model_path),
+         "--steps", "3000", "--out", str(out), "--figures", str(tmp_path), "--quiet"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "from reservoir states" in result.stdout
+    results = json.loads(out.read_text())
+    assert results["decoding"]["svm_states"] > results["decoding"]["svm_sensors"]
+    missing = subprocess.run(
+        [sys.executable, "-m", "robotmaze", "analyse", "--model", str(tmp_path / "no.npz")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert missing.returncode == 2 and "Traceback" not in missing.stderr

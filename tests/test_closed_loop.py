@@ -8,21 +8,15 @@ About a minute on 2 cores.
 
 import pytest
 
-from robotmaze import dataset, esn, experiment1
+from robotmaze import esn, experiment1
 
 CLOSED_LOOP_STEPS = 2_500  # About 6 decisions.
 
 
-@pytest.fixture(scope="module")
-def tutor_data():
-    data, _ = dataset.generate(steps=50_000, seed=0, progress=False)
-    return data
-
-
 @pytest.mark.parametrize("seed", [0, 1])
-def test_esn_alternates_alone(tutor_data, seed):
+def test_esn_alternates_alone(tutor_data_50k, seed):
     config = esn.load_config("uncued_physics")
-    run = experiment1.run_seed(tutor_data, config, seed, CLOSED_LOOP_STEPS)
+    run = experiment1.run_seed(tutor_data_50k, config, seed, CLOSED_LOOP_STEPS)
     summary = run.closed_loop
     assert run.open_loop["r2"] > 0.99
     assert summary["first_failure_step"] is None, summary

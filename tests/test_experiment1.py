@@ -90,6 +90,7 @@ def test_experiment1_script_writes_the_promised_keys(workdir):
     result = _run(str(ROOT / "scripts" / "experiment1.py"), "--runs", "2", "--data", "data.npz",
                   "--config", "small.toml", "--closed-loop-steps", "150", "--workers", "2",
                   "--out", "results/experiment1.json", "--rrd", "recordings/experiment1.rrd",
+                  "--analysis-steps", "0",
                   cwd=workdir)  # fmt: skip
     assert result.returncode == 0, result.stderr
     results = json.loads((workdir / "results" / "experiment1.json").read_text())
