@@ -6,7 +6,9 @@ Generates the tutor dataset (or reads `--data`), trains `--runs` ESNs with seeds
 `--seed`, `--seed + 1`, ..., tests each open loop on the held-back steps and closed loop
 (driving alone from where training ended), and writes `results/experiment1.json`,
 `results/experiment1.md` and `recordings/experiment1.rrd` (best and worst run, the
-open-loop prediction against the target, the table).
+open-loop prediction against the target, the table), and the reservoir analysis of the best
+run (`robotmaze analyse`) in `results/experiment1_analysis/` and
+`recordings/experiment1_analysis.rrd`.
 """
 
 from __future__ import annotations
@@ -119,9 +121,9 @@ def _analyse_best(data, config, seed: int, args: argparse.Namespace) -> dict:
         found = analysis.analyse(
             path,
             steps=args.analysis_steps,
-            rrd=args.rrd.with_name("analysis.rrd"),
-            out=args.out.with_name("analysis.json"),
-            figures_dir=args.out.parent,
+            rrd=args.rrd.with_name("experiment1_analysis.rrd"),
+            out=args.out.parent / "experiment1_analysis" / "analysis.json",
+            figures_dir=args.out.parent / "experiment1_analysis",
             robot=args.robot,
         )
     return {"seed": seed, "pca": found["pca"], "decoding": found["decoding"]}
