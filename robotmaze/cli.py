@@ -59,6 +59,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
             cues=model.config.n_inputs == 10,
             sequence=sequence,
             start=tuple(start) if start else None,
+            perturb=args.perturb,
         )
         policy = EsnPolicy(model, env.task.robot, CONTROL_TIMESTEP_S)
         tutor_walls = False
@@ -69,6 +70,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
             time_limit=float("inf"),
             tutor_walls=args.tutor_walls,
             sequence=sequence,
+            perturb=args.perturb,
         )
         policy = BraitenbergTutor(
             env.task.robot,
@@ -87,6 +89,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         seed=args.seed,
         tutor_walls=tutor_walls,
         model=args.model,
+        perturbations=env.task.perturbations.to_dict(),
     )
     rrd = Path(args.rrd or f"recordings/{args.controller}.rrd")
     recording.write_rollout(
@@ -127,6 +130,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         steps=args.steps,
         seed=args.seed,
         heading_noise_rad=args.heading_noise,
+        perturb=args.perturb,
         progress=not args.quiet,
     )
     sha = data.save(out)
@@ -259,6 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="std of noise added to the tutor's heading command each step [rad]",
     )
+    p.add_argument(
+        "--perturb",
+        help="robot perturbations, e.g. friction=0.5,mass=1.5,sensor_noise=0.02,"
+        "wheel_gain=0.9,sensor_angle_deg=3 (see robotmaze/variations.py)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_rollout)
 
@@ -276,6 +285,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="std of noise on the heading sent to the wheels each step [rad]",
     )
     p.add_argument("--out", required=True, type=_npz_path, help="output .npz path")
+    p.add_argument(
+        "--perturb",
+        help="robot perturbations, e.g. friction=0.5,mass=1.5,sensor_noise=0.02,"
+        "wheel_gain=0.9,sensor_angle_deg=3 (see robotmaze/variations.py)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)
 

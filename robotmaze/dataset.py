@@ -158,6 +158,7 @@ def generate(
     seed: int = 0,
     heading_noise_rad: float = DEFAULT_HEADING_NOISE_RAD,
     noise_correlation_steps: float = DEFAULT_NOISE_CORRELATION_STEPS,
+    perturb: str | None = None,
     progress: bool = True,
 ) -> tuple[Dataset, Any]:
     """Runs the tutor with tutor walls forcing `sequence` and records a dataset.
@@ -174,7 +175,7 @@ def generate(
     if heading_noise_rad < 0:
         raise UsageError(f"heading noise must be >= 0 rad, got {heading_noise_rad}")
     env = load(robot, seed=seed, time_limit=float("inf"), tutor_walls=True, cues=True,
-               sequence=sequence)  # fmt: skip
+               sequence=sequence, perturb=perturb)  # fmt: skip
     tutor = BraitenbergTutor(
         env.task.robot,
         CONTROL_TIMESTEP_S,
@@ -213,6 +214,7 @@ def generate(
             "control_timestep_s": CONTROL_TIMESTEP_S,
             "heading_noise_rad": heading_noise_rad,
             "noise_correlation_steps": noise_correlation_steps,
+            "perturbations": env.task.perturbations.to_dict(),
             "collisions": int(log.collisions.sum()),
             "decisions": "".join(e.label for e in decisions),
             "version": robotmaze.__version__,

@@ -31,6 +31,7 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
+from robotmaze import variations
 from robotmaze.drive import wrap_angle
 from robotmaze.errors import first_line
 from robotmaze.geometry import ray_segment_distances
@@ -45,6 +46,7 @@ from robotmaze.robot import (
     check_robot,
 )
 from robotmaze.trajectory import Event
+from robotmaze.variations import Perturbations
 
 ARENA_PATH = MODELS_DIR / "arenas" / "eight_maze.xml"
 
@@ -64,6 +66,7 @@ class Wiring:
     free_qpos: int  # qpos address of the free joint.
     wheel_qvel: np.ndarray  # (2,) qvel addresses of the wheel joints.
     actuators: np.ndarray  # (2,) left, right actuator ids.
+    robot_body: np.ndarray  # (nbody,) bool: body belongs to the robot.
     robot_geom: np.ndarray  # (ngeom,) bool: geom belongs to the robot.
     wall_geom: np.ndarray  # (ngeom,) bool: geom is a maze wall.
 
@@ -90,6 +93,7 @@ class Wiring:
             free_qpos=int(model.jnt_qposadr[free_joint]),
             wheel_qvel=model.jnt_dofadr[wheel_joints].copy(),
             actuators=actuators,
+            robot_body=robot_body,
             robot_geom=robot_body[model.geom_bodyid],
             wall_geom=(model.geom_group == WALL_GROUP)
             & (model.geom_bodyid == 0)
@@ -169,6 +173,7 @@ class EightMaze(base.Task):
         cues: bool = False,
         sequence: str = "RL",
         start: tuple[float, float, float] | None = None,
+        perturbations: Perturbations | None = None,
         random: int | np.random.RandomState | None = None,
     ) -> None:
         """Creates the task.
@@ -182,6 +187,8 @@ class EightMaze(base.Task):
           sequence: requested loop letters, repeated (L/R or A/B).
           start: start pose (x [m], y [m], heading [rad]); default the arena's `start`
             site, heading +x.
+          perturbations: the run-time ones (sensor noise, wheel gain) are applied here;
+            the model-side ones by `load` (see `variations`).
           random: seed or RandomState for everything random in the task.
         """
         super().__init__(random=random)
@@ -191,6 +198,7 @@ class EightMaze(base.Task):
         self.use_cues = cues
         self.sequence = sequence
         self.start = start
+        self.perturbations = perturbations or Perturbations()
         self.itinerary = Itinerary(layout, sequence)
         self.step_count = 0
         self.collided = False
@@ -222,7 +230,7 @@ class EightMaze(base.Task):
         )
 
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
-        physics.data.ctrl[physics.wiring.actuators] = action
+        physics.data.ctrl[physics.wiring.actuators] = self.perturbations.wheel_gain * action
 
     def after_step(self, physics: Physics) -> None:
         self.step_count += 1
@@ -237,6 +245,9 @@ class EightMaze(base.Task):
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         distances = physics.range_distances()
         cutoffs = physics.wiring.cutoffs
+        if self.perturbations.sensor_noise:
+            noise = self.perturbations.sensor_noise * self.random.standard_normal(len(cutoffs))
+            distances = np.clip(distances + noise * cutoffs, 0.0, cutoffs)
         tutor = distances
         walls = self.tutor_walls()
         if walls.any():
@@ -302,6 +313,7 @@ def load(
     *,
     seed: int | None = None,
     time_limit: float = DEFAULT_TIME_LIMIT_S,
+    perturb: str | Perturbations | None = None,
     **task_options,
 ) -> control.Environment:
     """Builds the 8-maze environment.
@@ -311,6 +323,8 @@ def load(
         file that follows the contract, or None for the reference robot.
       seed: seeds every random choice of the task.
       time_limit: episode length [s] (one control step is `CONTROL_TIMESTEP_S`).
+      perturb: perturbations of the robot, as `variations.parse` reads them
+        ("friction=0.5,sensor_noise=0.02") or a `variations.Perturbations`.
       **task_options: passed to `EightMaze` (tutor_walls, cues, sequence, start).
 
     Returns:
@@ -323,9 +337,14 @@ def load(
     params = check_robot(robot)
     arena, namespace = compose(params)
     physics = Physics.from_mjcf_model(arena)
-    physics.bind(Wiring.from_model(physics.model.ptr, namespace))
+    wiring = Wiring.from_model(physics.model.ptr, namespace)
+    physics.bind(wiring)
+    perturbations = perturb if isinstance(perturb, Perturbations) else variations.parse(perturb)
+    variations.apply(
+        physics.model.ptr, wiring.robot_geom, wiring.robot_body, wiring.sites, perturbations
+    )
     layout = MazeLayout.from_model(physics.model.ptr)
-    task = EightMaze(params, layout, random=seed, **task_options)
+    task = EightMaze(params, layout, random=seed, perturbations=perturbations, **task_options)
     return control.Environment(
         physics, task, time_limit=time_limit, control_timestep=CONTROL_TIMESTEP_S
     )
