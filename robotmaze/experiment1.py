@@ -36,6 +36,33 @@ class RunResult:
     predictions: np.ndarray | None = None
 
 
+def drive(
+    model: esn.Esn,
+    start: Sequence[float],
+    steps: int,
+    *,
+    robot: str | None = None,
+    perturb: str | None = None,
+    seed: int = 0,
+) -> tuple[dict[str, Any], Trajectory]:
+    """Lets a trained ESN drive alone (no tutor walls) from `start`; returns the summary
+    (with "alternates": no failure at all) and the rollout. The ESN's state moves on."""
+    import robotmaze
+    from robotmaze.esn_policy import EsnPolicy
+    from robotmaze.task import CONTROL_TIMESTEP_S
+
+    env = robotmaze.load(
+        robot, seed=seed, time_limit=float("inf"), start=tuple(start),
+        cues=model.config.n_inputs == 10, perturb=perturb,
+    )  # fmt: skip
+    policy = EsnPolicy(model, env.task.robot, CONTROL_TIMESTEP_S)
+    log = rollout.run(env, policy, steps, progress=False)
+    log.series["esn/heading"] = log.heading_command.copy()
+    summary = rollout.summarize(env, log, seed=seed)
+    summary["alternates"] = summary["first_failure_step"] is None
+    return summary, log
+
+
 def run_seed(
     data: Dataset,
     config: esn.EsnConfig,
@@ -43,26 +70,19 @@ def run_seed(
     closed_loop_steps: int,
     *,
     robot: str | None = None,
+    perturb: str | None = None,
     keep: bool = False,
 ) -> RunResult:
     """Trains one ESN and drives with it. With `keep`, the rollout and predictions stay."""
-    import robotmaze
-    from robotmaze.esn_policy import EsnPolicy
-    from robotmaze.task import CONTROL_TIMESTEP_S
     from robotmaze.training import train
 
     started = time.perf_counter()
     model, result = train(data, config, seed)
     trained = time.perf_counter()
-    start = tuple(result["extra"]["closed_loop_start"])
-    env = robotmaze.load(
-        robot, seed=seed, time_limit=float("inf"), start=start, cues=config.n_inputs == 10
-    )
-    policy = EsnPolicy(model, env.task.robot, CONTROL_TIMESTEP_S)
-    log = rollout.run(env, policy, closed_loop_steps, progress=False)
-    log.series["esn/heading"] = log.heading_command.copy()
-    summary = rollout.summarize(env, log, seed=seed)
-    summary["alternates"] = summary["first_failure_step"] is None
+    summary, log = drive(
+        model, result["extra"]["closed_loop_start"], closed_loop_steps,
+        robot=robot, perturb=perturb, seed=seed,
+    )  # fmt: skip
     return RunResult(
         seed=seed,
         open_loop=result["metrics"],
