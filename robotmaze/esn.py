@@ -540,10 +540,6 @@ class Esn:
         """What the readout sees for each row: [u; x] or x (see `input_to_readout`)."""
         return np.hstack([inputs, states]) if self.config.input_to_readout else states
 
-    @property
-    def n_features(self) -> int:
-        """Length of the readout's input vector."""
-        return self.config.units + (self.config.n_inputs if self.config.input_to_readout else 0)
 
     def _fitted_readout(self) -> Ridge:
         if self.readout is None:
