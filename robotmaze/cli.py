@@ -227,6 +227,20 @@ def dataset_defaults() -> dict[str, float]:
     return {"steps": dataset.DEFAULT_STEPS, "heading_noise_rad": dataset.DEFAULT_HEADING_NOISE_RAD}
 
 
+def _add_world_arguments(p: argparse.ArgumentParser) -> None:
+    """The robot, the tutor walls' sequence, perturbations and the progress bar."""
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument(
+        "--sequence", default="RL", help="loops the tutor walls force, repeated (L/R or A/B)"
+    )
+    p.add_argument(
+        "--perturb",
+        help="robot perturbations, e.g. friction=0.5,mass=1.5,sensor_noise=0.02,"
+        "wheel_gain=0.9,sensor_angle_deg=3 (see robotmaze/variations.py)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="robotmaze",
@@ -243,14 +257,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="the Braitenberg tutor (with tutor walls) or a trained ESN (without them)",
     )
     p.add_argument("--model", help="ESN model .npz (from `robotmaze train`) for --controller esn")
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     p.add_argument("--steps", type=_positive_int, default=10_000, help="control steps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rrd", help="recording path (default recordings/CONTROLLER.rrd)")
     p.add_argument("--summary", help="JSON summary path (default: the .rrd path with .json)")
-    p.add_argument(
-        "--sequence", default="RL", help="loops the tutor walls force, repeated (L/R or A/B)"
-    )
     p.add_argument(
         "--tutor-walls",
         action=argparse.BooleanOptionalAction,
@@ -261,21 +271,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--heading-noise",
         type=float,
         default=0.0,
-        help="std of noise added to the tutor's heading command each step [rad]",
+        help="std of noise on the heading sent to the wheels each step [rad]",
     )
-    p.add_argument(
-        "--perturb",
-        help="robot perturbations, e.g. friction=0.5,mass=1.5,sensor_noise=0.02,"
-        "wheel_gain=0.9,sensor_angle_deg=3 (see robotmaze/variations.py)",
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_world_arguments(p)
     p.set_defaults(func=_cmd_rollout)
 
     p = sub.add_parser("generate", help="record a tutor dataset (.npz) for training an ESN")
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
-    p.add_argument(
-        "--sequence", default="RL", help="loops the tutor walls force, repeated (L/R or A/B)"
-    )
     p.add_argument("--steps", type=_positive_int, default=dataset_defaults()["steps"])
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
@@ -285,12 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="std of noise on the heading sent to the wheels each step [rad]",
     )
     p.add_argument("--out", required=True, type=_npz_path, help="output .npz path")
-    p.add_argument(
-        "--perturb",
-        help="robot perturbations, e.g. friction=0.5,mass=1.5,sensor_noise=0.02,"
-        "wheel_gain=0.9,sensor_angle_deg=3 (see robotmaze/variations.py)",
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_world_arguments(p)
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("train", help="train an ESN on a tutor dataset; print open-loop scores")

@@ -540,7 +540,6 @@ class Esn:
         """What the readout sees for each row: [u; x] or x (see `input_to_readout`)."""
         return np.hstack([inputs, states]) if self.config.input_to_readout else states
 
-
     def _fitted_readout(self) -> Ridge:
         if self.readout is None:
             raise RuntimeError("the ESN readout is not trained: call fit() or Esn.load() first")

@@ -4,6 +4,15 @@ import os
 
 import pytest
 
+# A small ESN config for end-to-end runs of the CLI and scripts (fast, not the tuned one).
+SMALL_ESN_TOML = """
+preset = "uncued"
+units = 300
+train_steps = 2500
+warmup = 300
+noise_placement = "pre_activation"
+"""
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 

@@ -7,18 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SMALL_ESN_TOML
 from rerun.chunk import RrdReader
 
 from robotmaze import dataset, esn, training
 
 ROOT = Path(__file__).resolve().parent.parent
-SMALL = """
-preset = "uncued"
-units = 300
-train_steps = 2500
-warmup = 300
-noise_placement = "pre_activation"
-"""
 
 
 def _run(*argv, cwd):
@@ -28,7 +22,7 @@ def _run(*argv, cwd):
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
     out = tmp_path_factory.mktemp("exp1")
-    (out / "small.toml").write_text(SMALL)
+    (out / "small.toml").write_text(SMALL_ESN_TOML)
     result = _run("-m", "robotmaze", "generate", "--steps", "3600", "--seed", "2",
                   "--out", "data.npz", "--quiet", cwd=out)  # fmt: skip
     assert result.returncode == 0, result.stderr

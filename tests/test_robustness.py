@@ -6,18 +6,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import SMALL_ESN_TOML
 from rerun.chunk import RrdReader
 
 from robotmaze import robot
 
 ROOT = Path(__file__).resolve().parent.parent
-TINY = """
-preset = "uncued"
-units = 200
-train_steps = 2500
-warmup = 300
-noise_placement = "pre_activation"
-"""
 
 
 @pytest.mark.parametrize("name", sorted(robot.shipped_robots()))
@@ -35,7 +29,7 @@ def test_check_robot_on_every_shipped_robot(name):
 
 
 def test_robustness_script_writes_every_condition(tmp_path):
-    (tmp_path / "tiny.toml").write_text(TINY)
+    (tmp_path / "tiny.toml").write_text(SMALL_ESN_TOML)
     result = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "robustness.py"),
          "--robots", str(ROOT / "models" / "robots" / "compact.xml"), "--perturb", "mass=1.5",
