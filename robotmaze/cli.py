@@ -39,11 +39,11 @@ def _npz_path(text: str) -> Path:
 def _cmd_rollout(args: argparse.Namespace) -> int:
     from robotmaze import recording, rollout
     from robotmaze.files import write_json
-    from robotmaze.itinerary import parse_sequence
+    from robotmaze.itinerary import resolve_sequence
     from robotmaze.task import CONTROL_TIMESTEP_S, load
     from robotmaze.tutor import BraitenbergTutor
 
-    sequence = parse_sequence(args.sequence)
+    sequence = resolve_sequence(args.sequence, args.seed)
     if args.controller == "esn":
         from robotmaze.esn import Esn
         from robotmaze.esn_policy import EsnPolicy
@@ -101,9 +101,13 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     )
     summary_path = Path(args.summary) if args.summary else rrd.with_suffix(".json")
     write_json(summary_path, summary)
+    accuracy = summary["sequence_accuracy"]
     print(
         f"{summary['steps']} steps, {summary['collisions']} collisions, "
         f"{len(summary['decisions'])} loops: {summary['decisions'] or '-'}\n"
+        f"requested {summary['requested'] or '-'}: sequence accuracy "
+        f"{'-' if accuracy is None else f'{accuracy:.2f}'} over "
+        f"{len(summary['decisions_taken'])} decisions\n"
         f"recording: {rrd}  (open with: rerun {rrd})\nsummary:   {summary_path}"
     )
     return 0
@@ -122,11 +126,12 @@ def _describe(summary: dict) -> str:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     from robotmaze import dataset
+    from robotmaze.itinerary import resolve_sequence
 
     out = args.out
     data, _ = dataset.generate(
         args.robot,
-        sequence=args.sequence,
+        sequence=resolve_sequence(args.sequence, args.seed),
         steps=args.steps,
         seed=args.seed,
         heading_noise_rad=args.heading_noise,
@@ -231,7 +236,11 @@ def _add_world_arguments(p: argparse.ArgumentParser) -> None:
     """The robot, the tutor walls' sequence, perturbations and the progress bar."""
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     p.add_argument(
-        "--sequence", default="RL", help="loops the tutor walls force, repeated (L/R or A/B)"
+        "--sequence",
+        default="RL",
+        help="loops requested, repeated: L/R or A/B letters (A = L = top loop), or 'random' "
+        "for 64 random letters drawn from --seed; the tutor walls force them and, for a cued "
+        "ESN, the cues ask for them",
     )
     p.add_argument(
         "--perturb",
@@ -294,8 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--config",
         default="uncued_physics",
-        help="preset (uncued_physics: tuned for the physical maze, the default; uncued, cued: "
-        "the paper's table; uncued_code: the authors' code) or a TOML file",
+        help="preset (uncued_physics: tuned for the physical maze, the default; cued_physics: "
+        "its cued twin for experiment 2; uncued, cued: the paper's table; uncued_code: the "
+        "authors' code) or a TOML file",
     )
     p.add_argument("--seed", type=int, default=0, help="decides every reservoir matrix")
     p.add_argument(

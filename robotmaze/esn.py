@@ -50,12 +50,13 @@ from reservoirpy.nodes import Reservoir, Ridge
 from reservoirpy.utils.random import rand_generator
 from scipy import sparse
 
+from robotmaze import targets
 from robotmaze.errors import UsageError, first_line
 from robotmaze.files import atomic_path
 
 N_SENSORS = 8  # Rangefinder inputs; any further input columns are cues.
 NOISE_PLACEMENTS = ("post_leak", "pre_activation")
-PRESET_NAMES = ("uncued", "cued", "uncued_code", "uncued_physics")
+PRESET_NAMES = ("uncued", "cued", "uncued_code", "uncued_physics", "cued_physics")
 MODEL_FORMAT = "robotmaze.esn"  # `format` entry of a saved model's metadata.
 MODEL_FORMAT_VERSION = 1
 _MODEL_KEYS = (
@@ -104,6 +105,8 @@ class EsnConfig:
       train_steps: training block length [steps]; the reference trains on the first block
         and tests on the rest.
       input_to_readout: the readout sees [u; x] (the paper's equation) rather than x alone.
+      target: what the readout outputs (`robotmaze.targets`): "heading", the unwrapped
+        heading (the paper's), or "heading_vector", its (cos, sin), which has no winding.
     """
 
     spectral_radius: float
@@ -121,6 +124,12 @@ class EsnConfig:
     warmup: int = 800
     train_steps: int = 8000
     input_to_readout: bool = True
+    target: str = "heading"
+
+    @property
+    def n_outputs(self) -> int:
+        """Readout outputs: 1 for "heading", 2 for "heading_vector"."""
+        return targets.n_outputs(self.target)
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
@@ -198,6 +207,7 @@ def _check_range(config: EsnConfig) -> None:
         ("bias_scaling", config.bias_scaling >= 0, ">= 0"),
         ("warmup", config.warmup >= 0, ">= 0"),
         ("train_steps", config.train_steps > config.warmup, "> warmup"),
+        ("target", config.target in targets.TARGETS, f"one of {targets.TARGETS}"),
     ]
     for name, ok, rule in rules:
         if not ok:
@@ -385,15 +395,15 @@ class Esn:
         self.reservoir = reservoir
         self.metadata: dict[str, Any] = {}
         self.readout: Ridge | None = None
-        self._w: np.ndarray | None = None  # Wout[:, 0], contiguous.
-        self._c = 0.0  # Readout bias.
+        self._w: np.ndarray | None = None  # Wout (features, n_outputs), contiguous.
+        self._c = np.zeros(config.n_outputs)  # Readout bias.
         if readout is not None:
             self._set_readout(readout)
 
     def _set_readout(self, readout: Ridge) -> None:
         self.readout = readout
-        self._w = np.ascontiguousarray(readout.Wout[:, 0], dtype=np.float64)
-        self._c = float(np.asarray(readout.bias, dtype=np.float64).ravel()[0])
+        self._w = np.ascontiguousarray(readout.Wout, dtype=np.float64)
+        self._c = np.asarray(readout.bias, dtype=np.float64).ravel().copy()
 
     def __repr__(self) -> str:
         return (
@@ -425,7 +435,7 @@ class Esn:
 
     @property
     def Wout(self) -> np.ndarray:  # noqa: N802
-        """Readout weights, (units, 1).
+        """Readout weights, (features, n_outputs).
 
         Raises:
           RuntimeError: before `fit`.
@@ -433,10 +443,10 @@ class Esn:
         return self._fitted_readout().Wout
 
     @property
-    def readout_bias(self) -> float:
-        """The readout's constant term c."""
+    def readout_bias(self) -> np.ndarray:
+        """The readout's constant term c, (n_outputs,)."""
         self._fitted_readout()
-        return self._c
+        return self._c.copy()
 
     @property
     def state(self) -> np.ndarray:
@@ -463,16 +473,17 @@ class Esn:
 
     # Training and running.
 
-    def fit(self, inputs: np.ndarray, targets: np.ndarray) -> Esn:
+    def fit(self, inputs: np.ndarray, headings: np.ndarray) -> Esn:
         """Trains the readout on the first `train_steps` steps, from a zero state.
 
         Runs the reservoir over inputs[:train_steps] (noise on), discards the first `warmup`
-        states and fits the ridge readout with a bias on the rest. The reservoir keeps the
-        state reached at the end of training, where a closed loop should start.
+        states and fits the ridge readout with a bias on the rest, to the headings encoded
+        as `config.target` says. The reservoir keeps the state reached at the end of
+        training, where a closed loop should start.
 
         Args:
           inputs: (T, n_inputs) array; only the first min(T, train_steps) rows are used.
-          targets: (T,) or (T, 1) array, the target for each input row.
+          headings: (T,) or (T, 1) array, the tutor's (unwrapped) heading for each row [rad].
 
         Returns:
           self.
@@ -481,7 +492,7 @@ class Esn:
           UsageError: on wrong shapes, non-finite values, or no more steps than `warmup`.
         """
         x = _as_inputs(inputs, self.config.n_inputs)
-        y = _as_targets(targets, len(x))
+        y = targets.encode(self.config.target, _as_targets(headings, len(x))[:, 0])
         steps = min(len(x), self.config.train_steps)
         if steps <= self.config.warmup:
             raise UsageError(
@@ -501,24 +512,30 @@ class Esn:
           inputs: (T, n_inputs) array.
 
         Returns:
-          (outputs (T,), states (T, units)); row t is the state after input t. The state
-          after the last row is kept.
+          (headings (T,), states (T, units)); row t is the state after input t, and the
+          heading read from the readout there (`targets.decode`: in [-pi, pi] for a
+          "heading_vector" target). The state after the last row is kept.
 
         Raises:
           UsageError: on wrong shapes or non-finite inputs.
           RuntimeError: before `fit`.
         """
+        outputs, states = self.run_outputs(inputs)
+        return targets.decode(self.config.target, outputs), states
+
+    def run_outputs(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`run`, returning the raw readout outputs (T, n_outputs) instead of headings."""
         w = self._fitted_weights()
         x = _as_inputs(inputs, self.config.n_inputs)
         states = self.reservoir.run(x)
         features = self._features(x, states)
-        outputs = np.empty(len(states))
-        for t, f in enumerate(features):  # The same dot product as `step` (BLAS gemv/gemm
-            outputs[t] = f @ w  # would differ from it in the last bits).
+        outputs = np.empty((len(states), self.config.n_outputs))
+        for t, f in enumerate(features):  # The same product as `step` (one BLAS call over
+            outputs[t] = f @ w  # all rows would differ from it in the last bits).
         return outputs + self._c, states
 
     def step(self, u: np.ndarray) -> float:
-        """One closed-loop step: feeds input `u` (n_inputs,), returns the output.
+        """One closed-loop step: feeds input `u` (n_inputs,), returns the heading [rad].
 
         This is the robot controller's hot loop; its cost is essentially that of the sparse
         W @ x product (see `run` for the update). Inputs are not checked for NaN here.
@@ -534,7 +551,7 @@ class Esn:
         s = self.reservoir.step(u)
         if self.config.input_to_readout:
             s = np.concatenate([u, s.ravel()])
-        return float(s @ w + self._c)
+        return float(targets.decode(self.config.target, s.ravel() @ w + self._c))
 
     def _features(self, inputs: np.ndarray, states: np.ndarray) -> np.ndarray:
         """What the readout sees for each row: [u; x] or x (see `input_to_readout`)."""
@@ -551,11 +568,11 @@ class Esn:
         return self._w
 
     def _predict(self, inputs: np.ndarray) -> np.ndarray:
-        """`run(inputs)[0]` without keeping every state (runs in chunks; same numbers)."""
-        outputs = np.empty(len(inputs))
+        """`run_outputs(inputs)[0]` without keeping every state (in chunks; same numbers)."""
+        outputs = np.empty((len(inputs), self.config.n_outputs))
         for start in range(0, len(inputs), _RUN_CHUNK_STEPS):
             stop = start + _RUN_CHUNK_STEPS
-            outputs[start:stop] = self.run(inputs[start:stop])[0]
+            outputs[start:stop] = self.run_outputs(inputs[start:stop])[0]
         return outputs
 
     def _noise_state(self) -> dict[str, Any]:
@@ -570,11 +587,11 @@ class Esn:
         """Writes the trained network to one .npz file, atomically.
 
         The file holds W as CSR parts (W_data, W_indices, W_indptr, W_shape), Win, bias,
-        Wout (features, 1) (features = units, plus n_inputs with input_to_readout),
-        readout_bias (1,), the current state, and `metadata`: a JSON string
-        with the format name and version, config, seed, n_inputs, units, ReservoirPy and
-        robotmaze versions, the noise generator's state (so a loaded model continues with
-        the same noise) and `extra`.
+        Wout (features, n_outputs) (features = units, plus n_inputs with
+        input_to_readout), readout_bias (n_outputs,), the current state, and `metadata`:
+        a JSON string with the format name and version, config, seed, n_inputs, units,
+        ReservoirPy and robotmaze versions, the noise generator's state (so a loaded model
+        continues with the same noise) and `extra`.
 
         Args:
           path: the file to write (conventionally *.npz).
@@ -608,7 +625,7 @@ class Esn:
             "Win": self.Win,
             "bias": self.bias,
             "Wout": np.asarray(readout.Wout, dtype=np.float64),
-            "readout_bias": np.array([self._c]),
+            "readout_bias": self._c.copy(),
             "state": self.state,
             "metadata": np.array(json.dumps(metadata)),
         }
@@ -656,7 +673,8 @@ class Esn:
         n, m = config.units, config.n_inputs
         w = _csr_from_parts(arrays, n, source)
         features = n + (m if config.input_to_readout else 0)
-        dense_shapes = {"Win": (n, m), "bias": (n,), "Wout": (features, 1), "readout_bias": (1,)}
+        k = config.n_outputs
+        dense_shapes = {"Win": (n, m), "bias": (n,), "Wout": (features, k), "readout_bias": (k,)}
         dense_shapes["state"] = (n,)
         for key, shape in dense_shapes.items():
             _check_array(arrays[key], key, shape, "f", source)
@@ -766,10 +784,10 @@ def _as_inputs(inputs: Any, n_inputs: int) -> np.ndarray:
     return x
 
 
-def _as_targets(targets: Any, steps: int) -> np.ndarray:
-    """`targets` as a finite float64 (steps, 1) array, else UsageError."""
+def _as_targets(values: Any, steps: int) -> np.ndarray:
+    """`values` (targets) as a finite float64 (steps, 1) array, else UsageError."""
     try:
-        y = np.asarray(targets, dtype=np.float64)
+        y = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise UsageError(f"ESN targets are not a numeric array ({first_line(error)})") from error
     if y.ndim == 1:
@@ -787,6 +805,10 @@ def _as_targets(targets: Any, steps: int) -> np.ndarray:
 def metrics(y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, float]:
     """Errors of a prediction, computed with `reservoirpy.observables`.
 
+    Args:
+      y_true, y_pred: (T,) series, or (T, k) for k outputs; with k > 1 every measure is
+        computed per column and averaged (as for the two outputs of a "heading_vector").
+
     Returns:
       nrmse: RMSE / (max - min of y_true): `observables.nrmse(norm="minmax")`, ReservoirPy's
         default and the reference code's convention (the paper's numbers).
@@ -797,23 +819,36 @@ def metrics(y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, float]:
       A constant y_true gives inf or nan for the normalised ones.
 
     Raises:
-      UsageError: unless both are (T,) or (T, 1) with the same T >= 2.
+      UsageError: unless both have the same shape, (T,) or (T, k), with T >= 2.
     """
     t, p = (np.asarray(a, dtype=np.float64) for a in (y_true, y_pred))
-    t, p = (a[:, 0] if a.ndim == 2 and a.shape[1] == 1 else a for a in (t, p))
-    if t.ndim != 1 or t.shape != p.shape or len(t) < 2:
-        raise UsageError(f"metrics need two (T,) series, T >= 2; got {t.shape} and {p.shape}")
+    t, p = (a[:, None] if a.ndim == 1 else a for a in (t, p))
+    if t.ndim != 2 or t.shape != p.shape or len(t) < 2:
+        raise UsageError(
+            f"metrics need two (T,) or (T, k) series, T >= 2; got {t.shape} and {p.shape}"
+        )
+    columns = []
     with np.errstate(divide="ignore", invalid="ignore"):
-        return {
-            "nrmse": float(observables.nrmse(t, p, norm="minmax")),
-            "nrmse_std": float(observables.nrmse(t, p, norm_value=float(np.std(t)))),
-            "r2": float(observables.rsquare(t, p)),
-            "rmse": float(observables.rmse(t, p)),
-        }
+        for a, b in zip(t.T, p.T, strict=True):
+            columns.append(
+                {
+                    "nrmse": float(observables.nrmse(a, b, norm="minmax")),
+                    "nrmse_std": float(observables.nrmse(a, b, norm_value=float(np.std(a)))),
+                    "r2": float(observables.rsquare(a, b)),
+                    "rmse": float(observables.rmse(a, b)),
+                }
+            )
+    return {key: float(np.mean([c[key] for c in columns])) for key in columns[0]}
+
+
+def heading_error_rad(heading: np.ndarray, predicted: np.ndarray) -> float:
+    """RMS of the heading error wrapped to [-pi, pi] [rad]: comparable across targets."""
+    error = np.angle(np.exp(1j * (np.asarray(predicted) - np.asarray(heading))))
+    return float(np.sqrt(np.mean(error**2)))
 
 
 def train_and_evaluate(
-    inputs: np.ndarray, targets: np.ndarray, config: EsnConfig, seed: int
+    inputs: np.ndarray, headings: np.ndarray, config: EsnConfig, seed: int
 ) -> tuple[Esn, dict[str, Any]]:
     """Builds an ESN, fits it on the first `train_steps` steps, tests it open loop on the rest.
 
@@ -825,22 +860,24 @@ def train_and_evaluate(
 
     Args:
       inputs: (T, n_inputs), T > train_steps.
-      targets: (T,) or (T, 1).
+      headings: (T,) or (T, 1), the tutor's unwrapped heading [rad].
       config: hyperparameters.
       seed: decides every matrix and the noise.
 
     Returns:
-      (esn, result) where result holds: "metrics" (see `metrics`, on the test block),
-      "predictions" (T - train_steps,), "state_after_test" (units,), "train_steps",
-      "test_steps", "seed", and "timings" in seconds: "build_seconds" (drawing the
-      matrices), "fit_seconds" (reservoir run over the training block plus ridge solve),
-      "run_seconds" (the open-loop test run).
+      (esn, result) where result holds: "metrics" (see `metrics`, on the test block, of the
+      readout's outputs against their targets: the heading itself, or its (cos, sin) for a
+      "heading_vector" target; plus "heading_rmse_rad", the wrapped heading error),
+      "predictions" (T - train_steps,) headings, "state_after_test" (units,),
+      "train_steps", "test_steps", "seed", and "timings" in seconds: "build_seconds"
+      (drawing the matrices), "fit_seconds" (reservoir run over the training block plus
+      ridge solve), "run_seconds" (the open-loop test run).
 
     Raises:
       UsageError: on wrong shapes, or no test steps.
     """
     x = _as_inputs(inputs, config.n_inputs)
-    y = _as_targets(targets, len(x))
+    y = _as_targets(headings, len(x))[:, 0]
     if len(x) <= config.train_steps:
         raise UsageError(
             f"need more than train_steps = {config.train_steps} steps to test, got {len(x)}"
@@ -851,13 +888,18 @@ def train_and_evaluate(
     esn.fit(x, y)
     fitted = time.perf_counter()
     end_of_training, noise_at_end = esn.state, esn._noise_state()
-    predictions = esn._predict(x[config.train_steps :])
+    outputs = esn._predict(x[config.train_steps :])
     ran = time.perf_counter()
     state_after_test = esn.state
     esn.reset(end_of_training)
     esn._set_noise_state(noise_at_end)
+    test = y[config.train_steps :]
+    predictions = targets.decode(config.target, outputs)
     result = {
-        "metrics": metrics(y[config.train_steps :, 0], predictions),
+        "metrics": {
+            **metrics(targets.encode(config.target, test), outputs),
+            "heading_rmse_rad": heading_error_rad(test, predictions),
+        },
         "predictions": predictions,
         "state_after_test": state_after_test,
         "train_steps": config.train_steps,

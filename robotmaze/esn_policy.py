@@ -23,7 +23,9 @@ class EsnPolicy:
     """A policy: observation -> (left, right) wheel speeds [rad/s].
 
     Attributes:
-      heading_command: the ESN's last output [rad].
+      heading_command: the heading the ESN output last [rad], kept continuous: an ESN with
+        a "heading_vector" target reads out headings in [-pi, pi], which are unwrapped
+        here (the drive only sees the heading modulo 2 pi, so steering is unchanged).
     """
 
     def __init__(self, esn: Esn, robot: RobotParams, control_timestep: float) -> None:
@@ -47,7 +49,11 @@ class EsnPolicy:
         return observation["ranges"]
 
     def __call__(self, observation: collections.OrderedDict) -> np.ndarray:
-        self.heading_command = self.esn.step(self.inputs(observation))
+        heading = self.esn.step(self.inputs(observation))
+        if self.esn.config.target == "heading":
+            self.heading_command = heading
+        else:
+            self.heading_command += float(drive.wrap_angle(heading - self.heading_command))
         return drive.wheel_speeds(
             self.heading_command, float(observation["pose"][2]), self.robot, self.control_timestep
         )

@@ -30,6 +30,9 @@ from robotmaze.trajectory import Event
 
 LEFT, RIGHT = "L", "R"
 _SPELLINGS = {"L": LEFT, "A": LEFT, "R": RIGHT, "B": RIGHT}
+RANDOM = "random"  # The sequence word for a random sequence drawn from the seed.
+RANDOM_SEQUENCE_LETTERS = 64  # Length of such a sequence (repeated, so about 170 loops
+# in 65,000 steps before it comes round again).
 
 
 def parse_sequence(sequence: str) -> str:
@@ -48,6 +51,32 @@ def parse_sequence(sequence: str) -> str:
             f"sequence {sequence!r} {what}: use the letters L/R (or A/B), e.g. RL or AABB"
         )
     return "".join(_SPELLINGS[c] for c in letters)
+
+
+def random_sequence(
+    seed: int | np.random.SeedSequence, length: int = RANDOM_SEQUENCE_LETTERS
+) -> str:
+    """A sequence of `length` independent, equally likely L/R letters drawn from `seed`.
+
+    Repeats and alternations are equally likely at each letter, so neither the last loop
+    nor any fixed rule predicts the next one: only a cue can.
+    """
+    letters = np.random.default_rng(seed).integers(0, 2, size=length)
+    return "".join(LEFT if k else RIGHT for k in letters)
+
+
+def resolve_sequence(sequence: str, seed: int) -> str:
+    """`parse_sequence(sequence)`, or, for the word "random", `random_sequence(seed)`."""
+    if sequence.strip().lower() == RANDOM:
+        return random_sequence(seed)
+    return parse_sequence(sequence)
+
+
+def sequence_accuracy(requested: str, decided: str) -> float | None:
+    """Fraction of decisions equal to the letter requested at that decision (None if none)."""
+    if not decided:
+        return None
+    return float(np.mean([a == b for a, b in zip(requested, decided, strict=True)]))
 
 
 @dataclasses.dataclass
@@ -82,6 +111,10 @@ class Itinerary:
         """The letter the sequence asks for at the next decision."""
         return self.sequence[len(self.decisions) % len(self.sequence)]
 
+    def requested_letters(self, count: int) -> str:
+        """The letters requested at the first `count` decisions."""
+        return "".join(self.sequence[i % len(self.sequence)] for i in range(count))
+
     @property
     def tutor_walls(self) -> np.ndarray:
         """(4,) bool, which tutor walls are on, ordered as `maze.TUTOR_WALLS`."""
@@ -89,7 +122,7 @@ class Itinerary:
 
     def cues(self, x: float, y: float) -> np.ndarray:
         """(2,) [right_cue, left_cue] at position (x, y): the requested letter, in the band."""
-        _, ymin, _, ymax = self.layout.zones["stem"]
+        _, ymin, _, ymax = self.layout.cue_band
         cue = np.zeros(2)
         if ymin <= y <= ymax:
             cue[0 if self.requested == RIGHT else 1] = 1.0

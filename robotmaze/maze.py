@@ -73,6 +73,14 @@ class MazeLayout:
             size=(xmax - xmin, ymax - ymin),
         )
 
+    @property
+    def cue_band(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) where cues are lit: the stem's y range, the whole width."""
+        xmin = min(z[0] for z in self.zones.values())
+        xmax = max(z[2] for z in self.zones.values())
+        _, ymin, _, ymax = self.zones["stem"]
+        return xmin, ymin, xmax, ymax
+
     def zone_contains(self, name: str, x: float, y: float) -> bool:
         """Whether the point (x, y) lies in the named zone (borders included)."""
         xmin, ymin, xmax, ymax = self.zones[name]

@@ -9,6 +9,7 @@ Entity paths (all under `prefix` when one is given):
 - `maze` (static y-flip so that +y points up in the 2D view), `maze/walls`,
   `maze/zones/<name>`, `maze/trail` (static: the whole path);
 - `maze/robot`, `maze/robot/heading`, `maze/robot/rays`, `maze/tutor_walls/<name>`,
+  `maze/cue` (the cue band, lit in the requested loop's colour while a cue is on),
   `maze/decisions` (all on `step`);
 - `sensors` (8 series), `commands/wheels`, `commands/heading`, `pose/heading`, `pose/x`,
   `pose/y`, `cues`, `series/<name>`;
@@ -56,6 +57,7 @@ ZONE_COLORS = {
     "right_intersection": (0, 160, 0, 50),
 }
 DEFAULT_ZONE_COLOR = (150, 150, 150, 50)
+CUE_BAND_ALPHA = 90  # of the cue band's fill while a cue is on
 LOOP_COLORS = {"L": (30, 110, 255), "R": (255, 140, 0)}  # L = top loop, R = bottom loop
 STEM_PASS_COLOR = (120, 120, 120)
 COLLISION_COLOR = (220, 0, 0)
@@ -192,6 +194,7 @@ def _log_static(
         "maze/robot/heading": rr.Arrows2D.from_fields(colors=HEADING_COLOR, draw_order=31.0),
         "maze/robot/rays": rr.LineStrips2D.from_fields(radii=RAY_LINE_RADIUS_M, draw_order=20.0),
         "maze/decisions": rr.Points2D.from_fields(radii=DECISION_RADIUS_M, draw_order=25.0),
+        "maze/cue": rr.Boxes2D.from_fields(labels="cue", draw_order=2.0),
         "sensors": rr.SeriesLines(
             names=[f"{a:+.0f} deg" for a in np.degrees(trajectory.sensor_angles)],
             colors=SENSOR_COLORS,
@@ -339,6 +342,8 @@ def log_rollout(
             strict=True,
         )
 
+    _log_cue_band(rec, layout, trajectory.cues, prefix)
+
     scalars = {
         "sensors": trajectory.ranges,
         "commands/wheels": trajectory.wheel_commands,
@@ -357,6 +362,29 @@ def log_rollout(
             strict=True,
         )
     _log_events(rec, trajectory, prefix)
+
+
+def _log_cue_band(
+    rec: rr.RecordingStream, layout: MazeLayout, cues: np.ndarray, prefix: str
+) -> None:
+    """The cue band as a box in the colour of the lit cue, only at the steps it changes."""
+    lit = np.where(cues[:, 0] > 0, 1, np.where(cues[:, 1] > 0, 2, 0))  # 0 off, 1 R, 2 L.
+    changes = np.flatnonzero(np.diff(lit, prepend=0))
+    if changes.size == 0:
+        return
+    on = changes[lit[changes] > 0]
+    xmin, ymin, xmax, ymax = layout.cue_band
+    colors = [(*LOOP_COLORS["R" if lit[t] == 1 else "L"], CUE_BAND_ALPHA) for t in on]
+    rec.send_columns(
+        _join(prefix, "maze/cue"),
+        [rr.TimeColumn(TIMELINE, sequence=changes)],
+        rr.Boxes2D.columns(
+            centers=np.tile([(xmin + xmax) / 2, (ymin + ymax) / 2], (len(on), 1)),
+            half_sizes=np.tile([(xmax - xmin) / 2, (ymax - ymin) / 2], (len(on), 1)),
+            colors=colors,
+        ).partition((lit[changes] > 0).astype(np.int64)),
+        strict=True,
+    )
 
 
 @contextlib.contextmanager

@@ -18,6 +18,7 @@ from dm_control.rl import control
 from tqdm import tqdm
 
 from robotmaze.errors import UsageError
+from robotmaze.itinerary import sequence_accuracy
 from robotmaze.trajectory import Trajectory
 
 # A loop of the 8 takes about 380 control steps: this long without a stem pass is a stall.
@@ -108,9 +109,17 @@ def first_failure(log: Trajectory) -> tuple[int, str] | None:
 
 
 def summarize(env: control.Environment, log: Trajectory, **extra: Any) -> dict[str, Any]:
-    """The rollout's JSON summary (stable keys: steps, collisions, decisions, stem_passes)."""
+    """The rollout's JSON summary (stable keys: steps, collisions, decisions, stem_passes,
+    requested, sequence_accuracy).
+
+    `requested` is the letter the sequence asked for at each decision taken
+    (`decisions_taken`), and `sequence_accuracy` the fraction of those decisions that
+    match it (None before any decision).
+    """
     itinerary = env.task.itinerary
     completed = "".join(itinerary.completed)
+    taken = log.decisions()
+    requested = itinerary.requested_letters(len(taken))
     decision_steps = [e.step for e in log.events if e.kind == "decision"]
     failure = first_failure(log)
     return {
@@ -118,7 +127,9 @@ def summarize(env: control.Environment, log: Trajectory, **extra: Any) -> dict[s
         "collisions": int(log.collisions.sum()),
         "decisions": completed,
         "stem_passes": sum(e.kind == "stem_pass" for e in log.events),
-        "decisions_taken": log.decisions(),
+        "decisions_taken": taken,
+        "requested": requested,
+        "sequence_accuracy": sequence_accuracy(requested, taken),
         "decision_steps": decision_steps,
         "alternation_accuracy": alternation_accuracy(completed),
         "first_failure_step": failure[0] if failure else None,
