@@ -471,6 +471,16 @@ class Esn:
             )
         self.reservoir.state = {"out": s}
 
+    def checkpoint(self) -> dict[str, Any]:
+        """The reservoir state and the noise generator's state, for `restore`."""
+        return {"state": self.state, "noise": self._noise_state()}
+
+    def restore(self, checkpoint: Mapping[str, Any]) -> None:
+        """Puts the network back where `checkpoint()` was taken: the same states and noise
+        follow, so closed loops started from one checkpoint are independent runs."""
+        self.reset(checkpoint["state"])
+        self._set_noise_state(checkpoint["noise"])
+
     # Training and running.
 
     def fit(self, inputs: np.ndarray, headings: np.ndarray) -> Esn:
@@ -887,12 +897,11 @@ def train_and_evaluate(
     built = time.perf_counter()
     esn.fit(x, y)
     fitted = time.perf_counter()
-    end_of_training, noise_at_end = esn.state, esn._noise_state()
+    end_of_training = esn.checkpoint()
     outputs = esn._predict(x[config.train_steps :])
     ran = time.perf_counter()
     state_after_test = esn.state
-    esn.reset(end_of_training)
-    esn._set_noise_state(noise_at_end)
+    esn.restore(end_of_training)
     test = y[config.train_steps :]
     predictions = targets.decode(config.target, outputs)
     result = {

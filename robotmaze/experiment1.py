@@ -44,16 +44,21 @@ def drive(
     robot: str | None = None,
     perturb: str | None = None,
     seed: int = 0,
+    sequence: str = "RL",
 ) -> tuple[dict[str, Any], Trajectory]:
     """Lets a trained ESN drive alone (no tutor walls) from `start`; returns the summary
-    (with "alternates": no failure at all) and the rollout. The ESN's state moves on."""
+    (with "alternates": no failure at all) and the rollout. The ESN's state moves on.
+
+    `sequence` is the requested loops: a cued ESN sees them as cues, and the summary's
+    `requested` and `sequence_accuracy` score every ESN against them.
+    """
     import robotmaze
     from robotmaze.esn_policy import EsnPolicy
     from robotmaze.task import CONTROL_TIMESTEP_S
 
     env = robotmaze.load(
         robot, seed=seed, time_limit=float("inf"), start=tuple(start),
-        cues=model.config.n_inputs == 10, perturb=perturb,
+        cues=model.config.n_inputs == 10, perturb=perturb, sequence=sequence,
     )  # fmt: skip
     policy = EsnPolicy(model, env.task.robot, CONTROL_TIMESTEP_S)
     log = rollout.run(env, policy, steps, progress=False)

@@ -80,21 +80,9 @@ def _bp(prefix: str, path: str) -> str:
 def rollout_view(
     prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), name: str | None = None
 ) -> rrb.Container:
-    """The layout of one rollout: the map on the left, the time series on the right.
-
-    `maze_size` (width, height) [m] sets the initial 2D view bounds. The map view's origin is
-    the prefix root so that the y-flip logged at `maze` applies (the 2D view draws +y down).
-    """
-    width, height = maze_size
-    map_view = rrb.Spatial2DView(
-        name="maze",
-        origin=_bp(prefix, ""),
-        contents=_bp(prefix, "maze/**"),
-        visual_bounds=rrb.VisualBounds2D(
-            x_range=[-MAP_MARGIN_M, width + MAP_MARGIN_M],
-            y_range=[-height - MAP_MARGIN_M, MAP_MARGIN_M],  # flipped y
-        ),
-    )
+    """The layout of one rollout: the map (`map_view`) on the left, the time series on
+    the right."""
+    maze = map_view(prefix, maze_size=maze_size)
     plots = rrb.Vertical(
         rrb.TimeSeriesView(name="sensors", origin=_bp(prefix, "sensors")),
         rrb.TimeSeriesView(name="wheel commands [rad/s]", origin=_bp(prefix, "commands/wheels")),
@@ -114,9 +102,56 @@ def rollout_view(
         rrb.TextLogView(name="events", origin=_bp(prefix, "events")),
     )
     return rrb.Horizontal(
-        rrb.Vertical(map_view, texts, row_shares=[4, 1]),
+        rrb.Vertical(maze, texts, row_shares=[4, 1]),
         plots,
         column_shares=[3, 2],
+        name=name or prefix or "rollout",
+    )
+
+
+def map_view(
+    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), name: str = "maze"
+) -> rrb.Spatial2DView:
+    """The 2D map of one rollout: walls, zones, cue band, trail, robot and rays.
+
+    `maze_size` (width, height) [m] sets the initial view bounds. The view's origin is the
+    prefix root so that the y-flip logged at `maze` applies (the 2D view draws +y down).
+    """
+    width, height = maze_size
+    return rrb.Spatial2DView(
+        name=name,
+        origin=_bp(prefix, ""),
+        contents=_bp(prefix, "maze/**"),
+        visual_bounds=rrb.VisualBounds2D(
+            x_range=[-MAP_MARGIN_M, width + MAP_MARGIN_M],
+            y_range=[-height - MAP_MARGIN_M, MAP_MARGIN_M],  # flipped y
+        ),
+    )
+
+
+def sequence_view(
+    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), name: str | None = None
+) -> rrb.Container:
+    """One rollout against a requested sequence: the map (cue band lit while a cue is on),
+    x and y over time (the paper's figure 7), and the requested letter against the
+    decisions taken (+1 L, -1 R) with the cues."""
+    return rrb.Vertical(
+        map_view(prefix, maze_size=maze_size),
+        rrb.TimeSeriesView(
+            name="x and y [m]",
+            origin=_bp(prefix, ""),
+            contents=[_bp(prefix, "pose/x"), _bp(prefix, "pose/y")],
+        ),
+        rrb.TimeSeriesView(
+            name="requested (+1 L, -1 R), decisions, cues",
+            origin=_bp(prefix, ""),
+            contents=[
+                _bp(prefix, "series/requested"),
+                _bp(prefix, "events/decisions"),
+                _bp(prefix, "cues"),
+            ],
+        ),
+        row_shares=[3, 1, 1],
         name=name or prefix or "rollout",
     )
 

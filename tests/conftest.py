@@ -45,3 +45,25 @@ def physics_model_path(tutor_data_50k, tmp_path_factory):
     path = tmp_path_factory.mktemp("model") / "model.npz"
     model.save(path, extra=result["extra"])
     return path
+
+
+@pytest.fixture(scope="session")
+def cued_data_50k():
+    """The experiment-2 tutor dataset: tutor walls force the random training sequence of
+    seed 0 while cues are lit (50,000 steps): about 15 s to make."""
+    from robotmaze import dataset, experiment2
+
+    sequence = experiment2.training_sequence(0)
+    data, _ = dataset.generate(sequence=sequence, steps=50_000, seed=0, progress=False)
+    return data
+
+
+@pytest.fixture(scope="session")
+def cued_model_path(cued_data_50k, tmp_path_factory):
+    """A cued model file (`cued_physics`, seed 0): about 20 s to train."""
+    from robotmaze import esn, training
+
+    model, result = training.train(cued_data_50k, esn.load_config("cued_physics"), 0)
+    path = tmp_path_factory.mktemp("cued_model") / "cued.npz"
+    model.save(path, extra=result["extra"])
+    return path

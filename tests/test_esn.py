@@ -12,6 +12,7 @@ from reservoirpy.nodes import Reservoir
 from scipy import sparse
 
 from robotmaze import esn as esn_module
+from robotmaze import targets
 from robotmaze.errors import UsageError
 from robotmaze.esn import (
     PRESETS,
@@ -386,7 +387,57 @@ def test_preset_files_are_package_data():
     presets = Path(esn_module.__file__).parent / "presets"
     assert sorted(p.name for p in presets.glob("esn_*.toml")) == [
         "esn_cued.toml",
+        "esn_cued_physics.toml",
         "esn_uncued.toml",
         "esn_uncued_code.toml",
         "esn_uncued_physics.toml",
     ]
+
+
+# The winding-free target of the cued ESN.
+
+
+def test_targets_encode_and_decode_modulo_whole_turns():
+    heading = np.array([0.3, -2.0, 3.0, 7.0])
+    for kind in targets.TARGETS:
+        encoded = targets.encode(kind, heading)
+        assert encoded.shape == (4, targets.n_outputs(kind))
+    wrapped = targets.decode("heading_vector", targets.encode("heading_vector", heading))
+    assert np.allclose(np.angle(np.exp(1j * (wrapped - heading))), 0.0)
+    assert np.array_equal(targets.decode("heading", targets.encode("heading", heading)), heading)
+
+
+def test_heading_vector_target_ignores_whole_turns_the_heading_target_cannot(task):
+    inputs, target = task
+    # The same learnable heading plus whole turns that come and go at random: the inputs
+    # carry no trace of them, as with the winding of a loop sequence with repeats.
+    turns = np.cumsum(np.random.default_rng(3).random(len(target)) < 0.004) % 3
+    heading = 2.0 * target / np.ptp(target) + 2 * np.pi * turns  # Spans 2 rad plus turns.
+    errors = {}
+    for kind in targets.TARGETS:
+        config = dataclasses.replace(SMALL, target=kind)
+        model, result = train_and_evaluate(inputs, heading, config, seed=1)
+        assert model.Wout.shape == (SMALL.units + 8, targets.n_outputs(kind))
+        errors[kind] = result["metrics"]["heading_rmse_rad"]
+    assert errors["heading_vector"] < 0.2
+    assert errors["heading"] > 5 * errors["heading_vector"]
+
+
+def test_heading_vector_model_steps_runs_and_round_trips(task, tmp_path):
+    config = dataclasses.replace(SMALL, target="heading_vector")
+    inputs = task[0]
+    opened, closed = fitted(task, config), fitted(task, config)
+    probe = inputs[TRAIN_STEPS : TRAIN_STEPS + 100]
+    headings, _ = opened.run(probe)
+    assert np.array_equal(np.array([closed.step(u) for u in probe]), headings)
+    assert np.all(np.abs(headings) <= np.pi)
+    path = tmp_path / "vector.npz"
+    opened.save(path)
+    loaded = Esn.load(path)
+    assert loaded.config.target == "heading_vector" and loaded.readout_bias.shape == (2,)
+    assert [opened.step(u) for u in probe[:5]] == [loaded.step(u) for u in probe[:5]]
+
+
+def test_unknown_target_is_refused_naming_the_choices():
+    with pytest.raises(UsageError, match="'target' must be one of"):
+        dataclasses.replace(SMALL, target="turn")
