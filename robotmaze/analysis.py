@@ -556,6 +556,18 @@ def time_resolved(
 # The whole analysis.
 
 
+@dataclasses.dataclass
+class Analysis:
+    """Everything an analysis measured, for figures and recordings (`run_analysis`)."""
+
+    results: dict[str, Any]
+    trajectory: Trajectory
+    labels: StepLabels
+    pca_result: dict[str, Any]
+    resolved: dict[str, TimeResolved]
+    layout: MazeLayout
+
+
 def analyse(
     model_path: str | os.PathLike,
     *,
@@ -579,6 +591,43 @@ def analyse(
       progress: show the closed loop's progress bar.
 
     Returns:
+      `run_analysis(...).results`, with the figures written listed under "figures".
+
+    Raises:
+      UsageError: as `run_analysis`.
+    """
+    found = run_analysis(model_path, steps=steps, robot=robot, seed=seed, progress=progress)
+    results, timings = found.results, found.results["timings"]
+    if figures_dir is not None:
+        tick = time.perf_counter()
+        written = write_figures(
+            figures_dir, found.trajectory, found.labels, found.pca_result, found.resolved,
+            found.layout,
+        )  # fmt: skip
+        results["figures"] = [str(p) for p in written]
+        timings["figures_s"] = time.perf_counter() - tick
+    if rrd is not None:
+        tick = time.perf_counter()
+        write_recording(rrd, found)
+        timings["recording_s"] = time.perf_counter() - tick
+    timings["total_s"] += sum(timings.get(k, 0.0) for k in ("figures_s", "recording_s"))
+    if out is not None:
+        write_json(out, results)
+    return results
+
+
+def run_analysis(
+    model_path: str | os.PathLike,
+    *,
+    steps: int = DEFAULT_STEPS,
+    robot: str | os.PathLike | None = None,
+    seed: int = 0,
+    progress: bool = True,
+) -> Analysis:
+    """The closed loop of a model file and the analysis of its reservoir (see `analyse`).
+
+    Returns:
+      An `Analysis` whose results hold:
       The results: "pca" {"explained_variance", "separability"}, "decoding" {"svm_states",
       "knn_states", "svm_sensors", "knn_sensors", "samples", "decodable_after_steps" (the
       SVM on states), "time_resolved" per classifier, the split used}, the run's
@@ -645,19 +694,8 @@ def analyse(
         "figures": [],
         "timings": timings,
     }
-    if figures_dir is not None:
-        tick = time.perf_counter()
-        written = write_figures(figures_dir, trajectory, labels, pca_result, resolved, layout)
-        results["figures"] = [str(p) for p in written]
-        timings["figures_s"] = time.perf_counter() - tick
-    if rrd is not None:
-        tick = time.perf_counter()
-        write_recording(rrd, layout, trajectory, labels, pca_result, resolved, results)
-        timings["recording_s"] = time.perf_counter() - tick
     timings["total_s"] = time.perf_counter() - started
-    if out is not None:
-        write_json(out, results)
-    return results
+    return Analysis(results, trajectory, labels, pca_result, resolved, layout)
 
 
 def markdown(results: dict[str, Any]) -> str:
@@ -814,53 +852,68 @@ def _save(fig: Any, path: Path) -> Path:
 def analysis_blueprint(
     maze_size: tuple[float, float], cloud: tuple[np.ndarray, np.ndarray] | None = None
 ) -> rrb.Blueprint:
-    """The map, the PCA cloud and the predictions side by side; the rollout and the results
-    in further tabs.
+    """The map, the PCA cloud and the predictions side by side (`analysis_view`); the
+    rollout and the results in further tabs."""
+    return recording.blueprint(
+        analysis_view(maze_size, cloud),
+        recording.rollout_view("run", maze_size=maze_size, name="rollout"),
+        rrb.TextDocumentView(name="results", origin="/results"),
+    )
+
+
+def pca_view(cloud: tuple[np.ndarray, np.ndarray] | None = None, prefix: str = "") -> rrb.View:
+    """The 3D PCA cloud with the current state moving through it (entities of
+    `log_analysis` under `prefix`).
 
     `cloud` (min corner, max corner) of the PCA projection places the 3D camera so that the
     whole cloud is in view (the viewer's default is too close).
     """
-    width, height = maze_size
-    margin = recording.MAP_MARGIN_M
-    map_view = rrb.Spatial2DView(
-        name=f"maze: SVM on states, last {TIME_RESOLVED_STEPS} steps",
-        origin="/run",  # The y-flip logged at /run/maze applies below the origin.
-        contents="/run/maze/**",
-        visual_bounds=rrb.VisualBounds2D(
-            x_range=[-margin, width + margin], y_range=[-height - margin, margin]
-        ),
+    return rrb.Spatial3DView(
+        name="reservoir PCA (PC1-PC3; white: current state)",
+        origin=_under(prefix, "reservoir"),
+        eye_controls=_eye(cloud) if cloud is not None else None,
     )
+
+
+def decoding_view(source: str, prefix: str = "") -> rrb.View:
+    """The next decision decoded from `source` ("states" or "sensors") against the truth,
+    around the time cursor."""
     window = rrb.VisibleTimeRange(
         recording.TIMELINE,
         start=rrb.TimeRangeBoundary.cursor_relative(seq=PLOT_WINDOW_STEPS[0]),
         end=rrb.TimeRangeBoundary.cursor_relative(seq=PLOT_WINDOW_STEPS[1]),
     )
+    origin = _under(prefix, "decoding")
+    return rrb.TimeSeriesView(
+        name=f"next decision from the {source} (+1 L, -1 R)",
+        origin=origin,
+        contents=[f"{origin}/truth", *(f"{origin}/{n}_{source}" for n in CLASSIFIERS)],
+        axis_y=rrb.ScalarAxis(range=PLOT_RANGE),
+        plot_legend=rrb.PlotLegend(corner="LeftTop"),
+        time_ranges=window,
+    )
 
-    def plot(source: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(
-            name=f"next decision from the {source} (+1 L, -1 R)",
-            origin="/decoding",
-            contents=["/decoding/truth", *(f"/decoding/{n}_{source}" for n in CLASSIFIERS)],
-            axis_y=rrb.ScalarAxis(range=PLOT_RANGE),
-            plot_legend=rrb.PlotLegend(corner="LeftTop"),
-            time_ranges=window,
-        )
 
-    analysis = rrb.Horizontal(
-        map_view,
-        rrb.Spatial3DView(
-            name="reservoir PCA (PC1-PC3; white: current state)",
-            origin="/reservoir",
-            eye_controls=_eye(cloud) if cloud is not None else None,
+def _under(prefix: str, path: str) -> str:
+    return "/" + "/".join(p for p in (prefix.strip("/"), path) if p)
+
+
+def analysis_view(
+    maze_size: tuple[float, float],
+    cloud: tuple[np.ndarray, np.ndarray] | None = None,
+    prefix: str = "",
+) -> rrb.Container:
+    """The map coloured by the SVM's predictions, the PCA cloud and the decoding plots."""
+    return rrb.Horizontal(
+        recording.map_view(
+            _under(prefix, "run"),
+            maze_size=maze_size,
+            name=f"maze: SVM on states, last {TIME_RESOLVED_STEPS} steps",
         ),
-        rrb.Vertical(plot("states"), plot("sensors")),
+        pca_view(cloud, prefix),
+        rrb.Vertical(decoding_view("states", prefix), decoding_view("sensors", prefix)),
         column_shares=[2, 3, 3],
         name="analysis",
-    )
-    return recording.blueprint(
-        analysis,
-        recording.rollout_view("run", maze_size=maze_size, name="rollout"),
-        rrb.TextDocumentView(name="results", origin="/results"),
     )
 
 
@@ -878,16 +931,23 @@ def _eye(cloud: tuple[np.ndarray, np.ndarray]) -> rrb.EyeControls3D:
     )
 
 
-def write_recording(
-    path: str | os.PathLike,
-    layout: MazeLayout,
-    trajectory: Trajectory,
-    labels: StepLabels,
-    pca_result: dict[str, Any],
-    resolved: dict[str, TimeResolved],
-    results: dict[str, Any],
-) -> None:
-    """A Rerun recording of the analysis (blueprint: `analysis_blueprint`).
+def write_recording(path: str | os.PathLike, found: Analysis) -> None:
+    """A Rerun recording of the analysis (blueprint: `analysis_blueprint`; entities: see
+    `log_analysis`)."""
+    cloud = _cloud(found)
+    with recording.recording_file(
+        path, analysis_blueprint(found.layout.size, cloud), recording_name="reservoir analysis"
+    ) as rec:
+        log_analysis(rec, found)
+
+
+def _cloud(found: Analysis) -> tuple[np.ndarray, np.ndarray]:
+    projection = np.asarray(found.pca_result["projection"], dtype=np.float32)
+    return projection.min(axis=0), projection.max(axis=0)
+
+
+def log_analysis(rec: rr.RecordingStream, found: Analysis, prefix: str = "") -> None:
+    """Logs an analysis into `rec`, every entity under `prefix`.
 
     Entities: the rollout under `run` (`recording.log_rollout`); `reservoir/pca` (static
     cloud of PC1-PC3, coloured by next decision, grey where unknown), `reservoir/pca/current`
@@ -896,108 +956,110 @@ def write_recording(
     `run/maze/predicted` (static: the time-resolved window's positions coloured by the SVM's
     prediction from states); `results` (static markdown). Per-step data goes in columns.
     """
+    trajectory, labels, layout = found.trajectory, found.labels, found.layout
+    resolved, results = found.resolved, found.results
+
+    def at(path: str) -> str:
+        return _under(prefix, path)[1:]
+
     steps = trajectory.steps
-    projection = np.asarray(pca_result["projection"], dtype=np.float32)
+    projection = np.asarray(found.pca_result["projection"], dtype=np.float32)
     extent = float(np.ptp(projection, axis=0).max()) or 1.0
     colors = {**recording.LOOP_COLORS, "": UNLABELLED_COLOR}
     time_column = [rr.TimeColumn(recording.TIMELINE, sequence=np.arange(steps))]
-    cloud = (projection.min(axis=0), projection.max(axis=0))
-    with recording.recording_file(
-        path, analysis_blueprint(layout.size, cloud), recording_name="reservoir analysis"
-    ) as rec:
-        recording.log_rollout(rec, layout, trajectory, prefix="run", description=markdown(results))
-        rec.log(
-            "reservoir/pca",
-            rr.Points3D(
-                projection,
-                colors=np.array([colors[str(c)] for c in labels.next_decision], np.uint8),
-                radii=CLOUD_RADIUS_FRACTION * extent,
-            ),
-            static=True,
-            strict=True,
-        )
-        rec.log(
-            "reservoir/axes",
-            rr.Arrows3D(
-                origins=np.tile(cloud[0], (PROJECTION_DIMS, 1)),
-                vectors=AXIS_LENGTH_FRACTION * extent * np.eye(PROJECTION_DIMS),
-                labels=[f"PC{i + 1}" for i in range(PROJECTION_DIMS)],
-                colors=[(220, 60, 60), (60, 200, 60), (80, 120, 255)],
-            ),
-            static=True,
-            strict=True,
-        )
-        rec.log(
-            "reservoir/pca/current",
-            rr.Points3D.from_fields(radii=CURRENT_RADIUS_FRACTION * extent, colors=CURRENT_COLOR),
-            static=True,
-            strict=True,
-        )
+    recording.log_rollout(rec, layout, trajectory, prefix=at("run"), description=markdown(results))
+    rec.log(
+        at("reservoir/pca"),
+        rr.Points3D(
+            projection,
+            colors=np.array([colors[str(c)] for c in labels.next_decision], np.uint8),
+            radii=CLOUD_RADIUS_FRACTION * extent,
+        ),
+        static=True,
+        strict=True,
+    )
+    rec.log(
+        at("reservoir/axes"),
+        rr.Arrows3D(
+            origins=np.tile(projection.min(axis=0), (PROJECTION_DIMS, 1)),
+            vectors=AXIS_LENGTH_FRACTION * extent * np.eye(PROJECTION_DIMS),
+            labels=[f"PC{i + 1}" for i in range(PROJECTION_DIMS)],
+            colors=[(220, 60, 60), (60, 200, 60), (80, 120, 255)],
+        ),
+        static=True,
+        strict=True,
+    )
+    rec.log(
+        at("reservoir/pca/current"),
+        rr.Points3D.from_fields(radii=CURRENT_RADIUS_FRACTION * extent, colors=CURRENT_COLOR),
+        static=True,
+        strict=True,
+    )
+    rec.send_columns(
+        at("reservoir/pca/current"),
+        time_column,
+        rr.Points3D.columns(positions=projection),
+        strict=True,
+    )
+    rec.log(
+        at("reservoir/pca/trail"),
+        rr.LineStrips3D.from_fields(radii=TRAIL_RADIUS_FRACTION * extent, colors=CURRENT_COLOR),
+        static=True,
+        strict=True,
+    )
+    back = np.clip(np.arange(steps)[:, None] + np.arange(1 - TRAIL_STEPS, 1), 0, None)
+    rec.send_columns(
+        at("reservoir/pca/trail"),
+        time_column,
+        rr.LineStrips3D.columns(strips=projection[back]).partition(np.ones(steps, np.int64)),
+        strict=True,
+    )
+
+    known = np.flatnonzero(labels.labelled)
+    rec.log(
+        at("decoding/truth"),
+        rr.SeriesLines(names="true next decision", colors=TRUTH_COLOR, widths=4.0),
+        static=True,
+        strict=True,
+    )
+    rec.send_columns(
+        at("decoding/truth"),
+        [rr.TimeColumn(recording.TIMELINE, sequence=known)],
+        rr.Scalars.columns(scalars=[_signed(c) for c in labels.next_decision[known]]),
+        strict=True,
+    )
+    styles = {
+        "svm": lambda name: rr.SeriesPoints(
+            names=name, colors=(220, 40, 40), markers="circle", marker_sizes=2.0
+        ),
+        "knn": lambda name: rr.SeriesLines(names=name, colors=(40, 170, 70), widths=1.5),
+    }
+    for key, result in resolved.items():
+        name = key.split("_")[0]
+        rec.log(at(f"decoding/{key}"), styles[name](name.upper()), static=True, strict=True)
         rec.send_columns(
-            "reservoir/pca/current",
+            at(f"decoding/{key}"),
             time_column,
-            rr.Points3D.columns(positions=projection),
-            strict=True,
-        )
-        rec.log(
-            "reservoir/pca/trail",
-            rr.LineStrips3D.from_fields(radii=TRAIL_RADIUS_FRACTION * extent, colors=CURRENT_COLOR),
-            static=True,
-            strict=True,
-        )
-        back = np.clip(np.arange(steps)[:, None] + np.arange(1 - TRAIL_STEPS, 1), 0, None)
-        rec.send_columns(
-            "reservoir/pca/trail",
-            time_column,
-            rr.LineStrips3D.columns(strips=projection[back]).partition(np.ones(steps, np.int64)),
+            rr.Scalars.columns(scalars=[_signed(c) for c in result.predictions]),
             strict=True,
         )
 
-        known = np.flatnonzero(labels.labelled)
-        rec.log(
-            "decoding/truth",
-            rr.SeriesLines(names="true next decision", colors=TRUTH_COLOR, widths=4.0),
-            static=True,
-            strict=True,
-        )
-        rec.send_columns(
-            "decoding/truth",
-            [rr.TimeColumn(recording.TIMELINE, sequence=known)],
-            rr.Scalars.columns(scalars=[_signed(c) for c in labels.next_decision[known]]),
-            strict=True,
-        )
-        styles = {
-            "svm": lambda name: rr.SeriesPoints(
-                names=name, colors=(220, 40, 40), markers="circle", marker_sizes=2.0
-            ),
-            "knn": lambda name: rr.SeriesLines(names=name, colors=(40, 170, 70), widths=1.5),
-        }
-        for key, result in resolved.items():
-            name = key.split("_")[0]
-            rec.log(f"decoding/{key}", styles[name](name.upper()), static=True, strict=True)
-            rec.send_columns(
-                f"decoding/{key}",
-                time_column,
-                rr.Scalars.columns(scalars=[_signed(c) for c in result.predictions]),
-                strict=True,
-            )
-
-        start, stop = resolved["svm_states"].window
-        predicted = resolved["svm_states"].predictions[start:stop]
-        rec.log(
-            "run/maze/predicted",
-            rr.Points2D(
-                trajectory.pose[start:stop, :2],
-                colors=np.array([colors[str(c)] for c in predicted], np.uint8),
-                radii=PREDICTED_RADIUS_M,
-                draw_order=10.0,
-            ),
-            static=True,
-            strict=True,
-        )
-        rec.log(
-            "results",
-            rr.TextDocument(markdown(results), media_type=rr.MediaType.MARKDOWN),
-            static=True,
-            strict=True,
-        )
+    start, stop = resolved["svm_states"].window
+    predicted = resolved["svm_states"].predictions[start:stop]
+    rec.log(
+        at("run/maze/predicted"),
+        rr.Points2D(
+            trajectory.pose[start:stop, :2],
+            colors=np.array([colors[str(c)] for c in predicted], np.uint8),
+            radii=PREDICTED_RADIUS_M,
+            draw_order=10.0,
+        ),
+        static=True,
+        strict=True,
+    )
+    rec.log(
+        at("results"),
+        rr.TextDocument(markdown(results), media_type=rr.MediaType.MARKDOWN),
+        static=True,
+        strict=True,
+    )

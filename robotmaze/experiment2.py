@@ -89,7 +89,7 @@ class RunResult:
     trajectories: dict[str, Trajectory] = dataclasses.field(default_factory=dict)
 
 
-def _follow(
+def follow(
     model: esn.Esn,
     start: Sequence[float],
     names: Sequence[str],
@@ -148,7 +148,7 @@ def run_seed(
     trajectories: dict[str, Trajectory] = {}
     options = {"robot": robot, "perturb": perturb, "keep": keep, "trajectories": trajectories}
     start = result["extra"]["closed_loop_start"]
-    cued = _follow(model, start, sequences, seed, steps, prefix="cued", **options)
+    cued = follow(model, start, sequences, seed, steps, prefix="cued", **options)
     cued_done = time.perf_counter()
     uncued: dict[str, dict[str, Any]] = {}
     if uncued_data is not None and control_sequences:
@@ -156,7 +156,7 @@ def run_seed(
             uncued_data, uncued_config or esn.load_config(UNCUED_CONFIG), seed
         )
         start = control_result["extra"]["closed_loop_start"]
-        uncued = _follow(control, start, control_sequences, seed, steps, prefix="uncued", **options)
+        uncued = follow(control, start, control_sequences, seed, steps, prefix="uncued", **options)
     return RunResult(
         seed=seed,
         open_loop=result["metrics"],
