@@ -225,6 +225,45 @@ def _cmd_check_robot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from robotmaze import study
+    from robotmaze.dataset import Dataset
+
+    size = study.SIZES["full" if args.full else "quick"]
+    overrides = {
+        "steps": args.steps,
+        "uncued_runs": args.runs,
+        "cued_runs": args.cued_runs,
+        "closed_loop_steps": args.closed_loop_steps,
+        "analysis_steps": args.analysis_steps,
+    }
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    if overrides:
+        size = dataclasses.replace(size, name="custom", **overrides)
+    report = study.run(
+        size,
+        seed=args.seed,
+        workers=args.workers,
+        robot=args.robot,
+        data=Dataset.load(args.data) if args.data else None,
+        cued_data=Dataset.load(args.cued_data) if args.cued_data else None,
+        uncued_config=args.uncued_config,
+        cued_config=args.cued_config,
+        out=args.out,
+        rrd=args.rrd,
+        figures_dir=args.figures,
+        progress=not args.quiet,
+    )
+    print()
+    for row in report["rows"]:
+        print(f"{row['result']}:\n  paper: {row['paper']}\n  ours:  {row['ours']}")
+    print(f"\nreport: {args.out} and {Path(args.out).with_suffix('.md')}\n"
+          f"recording: {args.rrd}  (open with: rerun {args.rrd})")  # fmt: skip
+    return 0
+
+
 def dataset_defaults() -> dict[str, float]:
     """Defaults of `robotmaze generate`, from the dataset module."""
     from robotmaze import dataset
@@ -325,6 +364,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_analyse)
+
+    p = sub.add_parser(
+        "study",
+        help="the whole study: tutor data, experiments 1 and 2, the reservoir analysis; "
+        "one report against the paper and one recording",
+    )
+    size = p.add_mutually_exclusive_group()
+    size.add_argument(
+        "--quick",
+        action="store_true",
+        help="4 uncued and 2 cued ESNs, a few minutes on 2 cores (the default)",
+    )
+    size.add_argument("--full", action="store_true", help="the paper's 50 runs of each")
+    p.add_argument("--seed", type=int, default=0, help="decides every random choice")
+    p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--out", default="results/study.json", help="report JSON (and .md beside)")
+    p.add_argument("--rrd", default="recordings/study.rrd", help="recording path")
+    p.add_argument("--figures", default="results/study", help="folder for the PNG figures")
+    p.add_argument("--data", help="uncued tutor dataset .npz to use instead of generating")
+    p.add_argument("--cued-data", help="cued tutor dataset .npz to use instead of generating")
+    p.add_argument("--uncued-config", default="uncued_physics", help="uncued ESN preset or TOML")
+    p.add_argument("--cued-config", default="cued_physics", help="cued ESN preset or TOML")
+    p.add_argument("--steps", type=_positive_int, help="override: tutor dataset length")
+    p.add_argument("--runs", type=_positive_int, help="override: uncued ESN runs")
+    p.add_argument("--cued-runs", type=_positive_int, help="override: cued ESN runs")
+    p.add_argument(
+        "--closed-loop-steps", type=_positive_int, help="override: closed-loop steps per run"
+    )
+    p.add_argument(
+        "--analysis-steps", type=_positive_int, help="override: steps of the reservoir analysis"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_study)
 
     p = sub.add_parser("check-robot", help="check a robot file against the robot contract")
     p.add_argument("robot", help="robot name or MJCF path")

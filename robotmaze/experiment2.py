@@ -177,7 +177,7 @@ def _mean_var(values: Sequence[float]) -> dict[str, float]:
     return {"mean": float(array.mean()), "var": float(array.var())}
 
 
-def _sequence_table(per_run: Sequence[dict[str, dict[str, Any]]]) -> dict[str, Any]:
+def sequence_table(per_run: Sequence[dict[str, dict[str, Any]]]) -> dict[str, Any]:
     """name -> accuracy (mean over runs) and the per-run facts behind it."""
     table = {}
     for name in per_run[0] if per_run else ():
@@ -216,8 +216,8 @@ def summarize(
             else "the unwrapped heading",
             "paper": PAPER_OPEN_LOOP,
         },
-        "sequences": _sequence_table([r.cued for r in runs]),
-        "uncued_control": _sequence_table([r.uncued for r in runs]),
+        "sequences": sequence_table([r.cued for r in runs]),
+        "uncued_control": sequence_table([r.uncued for r in runs]),
         "steps": runs[0].cued[next(iter(runs[0].cued))]["steps"] if runs else 0,
         "training_sequence": cued_data.metadata["sequence"],
         "config": config.to_dict(),

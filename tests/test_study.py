@@ -1,0 +1,103 @@
+"""The study as one command: a tiny `robotmaze study` runs end to end, and its report has
+every row of the paper's results table and every key the report needs.
+
+Tiny: one uncued and one cued ESN (the real presets, on the session's 50,000-step
+datasets), 1,500 closed-loop steps per run; about a minute on 2 cores.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import rerun.chunk as rrc
+
+from robotmaze import experiment2, study
+
+RERUN_CLI = str(Path(sys.executable).with_name("rerun"))
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tutor_data_50k, cued_data_50k, tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    tutor_data_50k.save(root / "uncued.npz")
+    cued_data_50k.save(root / "cued.npz")
+    result = subprocess.run(
+        [sys.executable, "-m", "robotmaze", "study", "--data", str(root / "uncued.npz"),
+         "--cued-data", str(root / "cued.npz"), "--runs", "1", "--cued-runs", "1",
+         "--closed-loop-steps", "1500", "--analysis-steps", "1500", "--workers", "1",
+         "--out", str(root / "results" / "study.json"), "--rrd", str(root / "study.rrd"),
+         "--figures", str(root / "figures")],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return root, result.stdout
+
+
+def test_report_has_every_row_of_the_papers_table(tiny_study):
+    root, stdout = tiny_study
+    report = json.loads((root / "results" / "study.json").read_text())
+    assert [row["key"] for row in report["rows"]] == list(study.PAPER_ROWS)
+    for row in report["rows"]:
+        assert row["paper"] and row["ours"] and row["note"], row
+    e1, e2, a = report["experiment1"], report["experiment2"], report["analysis"]
+    assert set(e1["open_loop"]) >= {"nrmse", "nrmse_std", "r2"}
+    assert e1["closed_loop"]["runs"] == 1 and e1["closed_loop"]["steps"] == 1500
+    assert set(e2["sequences"]) == set(experiment2.DEFAULT_SEQUENCES)
+    assert set(e2["uncued_control"]) == set(experiment2.DEFAULT_CONTROL_SEQUENCES)
+    for table in (e2["sequences"], e2["uncued_control"]):
+        for row in table.values():
+            assert row["accuracy"] is None or 0.0 <= row["accuracy"] <= 1.0
+    assert {"svm_states", "knn_states", "svm_sensors", "knn_sensors"} <= set(a["decoding"])
+    assert a["pca"]["separability"]["pc12_linear_accuracy"] > 0.5
+    assert all(Path(f).is_file() for f in a["figures"])
+    assert report["size"]["name"] == "custom" and report["timings"]["total_s"] > 0
+    markdown = (root / "results" / "study.md").read_text()
+    for title in study.ROW_TITLES.values():
+        assert title in markdown and title in stdout
+
+
+def test_recording_has_both_experiments_and_the_report(tiny_study, rerun_env):
+    root, _ = tiny_study
+    path = root / "study.rrd"
+    verify = subprocess.run(
+        [RERUN_CLI, "rrd", "verify", str(path)], env=rerun_env, capture_output=True, text=True
+    )
+    assert verify.returncode == 0, verify.stderr
+    reader = rrc.RrdReader(path)
+    assert len(reader.blueprints()) == 1
+    entities = set(reader.store().schema().entity_paths())
+    assert {
+        "/experiment1/run/maze/robot",
+        "/experiment1/run/maze/robot/rays",
+        "/experiment1/run/sensors",
+        "/experiment1/reservoir/pca/current",
+        "/experiment1/decoding/svm_states",
+        "/experiment1/open_loop/ESN",
+        "/experiment1/open_loop/tutor",
+        "/experiment2/cued/random/maze/cue",
+        "/experiment2/cued/AABB/series/requested",
+        "/experiment2/uncued/AABB/maze/robot",
+        "/results",
+    } <= entities
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--cued-config", "uncued"], "a cued one with 10"),
+        (["--steps", "1000"], "nothing to test"),
+        (["--data", "missing.npz"], "missing.npz"),
+    ],
+)
+def test_bad_input_is_one_line_and_status_2(args, message, tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "robotmaze", "study", *args, "--out", str(tmp_path / "s.json")],
+        capture_output=True, text=True, timeout=120, cwd=tmp_path,
+        env={**os.environ},
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and message in result.stderr, result.stderr
+    assert not (tmp_path / "s.json").exists()
