@@ -10,11 +10,14 @@ reference robot, and every value of the `--sweep` axis on the reference robot. F
 - transfer: ESNs trained on the reference robot's tutor data drive this body;
 - retrain: ESNs trained on this body's own tutor data drive it.
 
+The same for cued ESNs (`--cued-config`, experiment 2): trained on the reference robot's
+cued data (transfer) or on this body's (retrain), asked for `--cued-sequence` (AABB).
+
 Metrics per condition: tutor success, open-loop NRMSE of the retrained ESNs, closed-loop
-alternating runs (transfer and retrain), collisions. Writes `results/robustness.json` (a list
-of conditions), `results/robustness.md`, a sweep figure `results/robustness_sweep.png`, and
+alternating runs (transfer and retrain), collisions, and the cued ESNs' sequence accuracy
+(transfer and retrain). Writes `results/robustness.json` (a list of conditions),
+`results/robustness.md`, a sweep figure `results/robustness_sweep.png`, and
 `recordings/robustness.rrd` with one entity subtree per condition (the first run's rollouts).
-Cued sequence accuracy is left out until the cued ESN (issue 5) drives in physics.
 """
 
 from __future__ import annotations
@@ -53,6 +56,10 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=50_000, help="tutor dataset length")
     parser.add_argument("--closed-loop-steps", type=int, default=4_000)
     parser.add_argument("--config", default="uncued_physics")
+    parser.add_argument("--cued-config", default="cued_physics")
+    parser.add_argument(
+        "--cued-sequence", default="AABB", help="what the cued ESNs are asked for ('' : skip)"
+    )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=Path("results/robustness.json"))
     parser.add_argument("--rrd", type=Path, default=Path("recordings/robustness.rrd"))
@@ -69,6 +76,11 @@ def main() -> int:
         for path in args.robots:
             robot.check_robot(path)
         config = esn.load_config(args.config)
+        cued_config = esn.load_config(args.cued_config) if args.cued_sequence else None
+        if args.cued_sequence:
+            from robotmaze.itinerary import parse_sequence
+
+            parse_sequence(args.cued_sequence)
         conditions = _conditions(args)
         from robotmaze import variations
 
@@ -80,21 +92,30 @@ def main() -> int:
 
     import tempfile
 
-    from robotmaze import dataset
+    from robotmaze import dataset, experiment2
 
     started = time.perf_counter()
     seeds = list(range(args.runs))
-    reference_data, _ = dataset.generate(None, steps=args.steps, seed=0)
+    training_sequence = experiment2.training_sequence(0)
+    kinds = {"uncued": ("RL", config)}
+    if cued_config is not None:
+        kinds["cued"] = (training_sequence, cued_config)
+    reference = dict(zip(kinds, Parallel(n_jobs=min(args.workers, len(kinds)))(
+        delayed(dataset.generate)(None, sequence=sequence, steps=args.steps, seed=0,
+                                  progress=False)
+        for sequence, _ in kinds.values()), strict=True))  # fmt: skip
+    reference = {kind: data for kind, (data, _) in reference.items()}
     with tempfile.TemporaryDirectory() as tmp:
         # The transfer ESNs are trained once, on the reference robot, and shared as files.
-        models = list(tqdm(
+        trained = list(tqdm(
             Parallel(n_jobs=args.workers, return_as="generator")(
-                delayed(_train_reference)(reference_data, config, seed, Path(tmp))
-                for seed in seeds),
-            total=len(seeds), desc="reference ESNs", unit="ESN"))  # fmt: skip
+                delayed(_train_reference)(reference[kind], kinds[kind][1], seed, Path(tmp), kind)
+                for kind in kinds for seed in seeds),
+            total=len(seeds) * len(kinds), desc="reference ESNs", unit="ESN"))  # fmt: skip
+        models = {kind: [(s, p) for k, s, p in trained if k == kind] for kind in kinds}
         jobs = Parallel(n_jobs=args.workers, return_as="generator")(
-            delayed(_condition)(c, config, models, reference_data, args.steps,
-                                args.closed_loop_steps)
+            delayed(_condition)(c, config, cued_config, models, reference, args.steps,
+                                args.closed_loop_steps, args.cued_sequence, training_sequence)
             for c in conditions
         )  # fmt: skip
         results = list(tqdm(jobs, total=len(conditions), desc="conditions", unit="condition"))
@@ -108,19 +129,48 @@ def main() -> int:
     return 0
 
 
-def _train_reference(data, config, seed: int, folder: Path) -> tuple[int, Path]:
+def _train_reference(data, config, seed: int, folder: Path, kind: str) -> tuple[str, int, Path]:
     """An ESN trained on the reference robot's data, saved for the transfer runs."""
     from robotmaze import training
 
     model, result = training.train(data, config, seed)
-    path = folder / f"reference_{seed}.npz"
+    path = folder / f"reference_{kind}_{seed}.npz"
     model.save(path, extra=result["extra"])
-    return seed, path
+    return kind, seed, path
+
+
+def _cued(condition: dict, cued_config, models, reference_data, steps: int, cl_steps: int,
+          sequence: str, training_sequence: str) -> dict:  # fmt: skip
+    """The cued ESNs on this body: transfer and retrain, asked for `sequence`."""
+    from robotmaze import dataset, experiment1, training
+    from robotmaze.esn import Esn
+
+    robot, perturb = condition["robot"], condition["perturb"]
+    if robot is None and perturb is None:
+        own_data = reference_data
+    else:
+        own_data, _ = dataset.generate(robot, sequence=training_sequence, steps=steps, seed=0,
+                                       perturb=perturb, progress=False)  # fmt: skip
+    found: dict = {"transfer": [], "retrain": []}
+    for seed, path in models:
+        model = Esn.load(path)
+        start = model.metadata["extra"]["closed_loop_start"]
+        for kind in ("transfer", "retrain"):
+            if kind == "retrain":
+                model, result = training.train(own_data, cued_config, seed)
+                start = result["extra"]["closed_loop_start"]
+            summary, _ = experiment1.drive(
+                model, start, cl_steps, robot=robot, perturb=perturb, seed=seed,
+                sequence=sequence,
+            )  # fmt: skip
+            found[kind].append(summary["sequence_accuracy"])
+    mean = {k: float(np.mean([a or 0.0 for a in v])) for k, v in found.items()}
+    return {"sequence": sequence, **mean, "per_run": found}
 
 
 def _condition(
-    condition: dict, config, models: list[tuple[int, Path]], reference_data, steps: int,
-    cl_steps: int,
+    condition: dict, config, cued_config, models: dict, reference: dict, steps: int,
+    cl_steps: int, cued_sequence: str, training_sequence: str,
 ) -> dict:  # fmt: skip
     """Tutor check, transfer and retrain for one condition (runs in a worker)."""
     import robotmaze
@@ -137,12 +187,12 @@ def _condition(
     tutor_ok = tutor_summary["alternation_accuracy"] == 1.0 and tutor_summary["collisions"] == 0
 
     if robot is None and perturb is None:
-        own_data = reference_data
+        own_data = reference["uncued"]
     else:
         own_data, _ = dataset.generate(robot, steps=steps, seed=0, perturb=perturb,
                                        progress=False)  # fmt: skip
     transfer, retrain, nrmse, logs = [], [], [], {}
-    for seed, path in models:
+    for seed, path in models["uncued"]:
         model = Esn.load(path)
         summary, log = experiment1.drive(
             model, model.metadata["extra"]["closed_loop_start"], cl_steps,
@@ -173,31 +223,40 @@ def _condition(
         "retrain_collisions": [s["collisions"] for s in retrain],
         "transfer_decisions": [s["decisions"] for s in transfer],
         "retrain_decisions": [s["decisions"] for s in retrain],
-        "runs": len(models),
+        "runs": len(models["uncued"]),
         "closed_loop_steps": cl_steps,
-        "cued_sequence_accuracy": None,
-    }
+        "cued_sequence_accuracy": None
+        if cued_config is None
+        else _cued(condition, cued_config, models["cued"], reference["cued"], steps, cl_steps,
+                   cued_sequence, training_sequence),
+    }  # fmt: skip
     return {"metrics": metrics, "logs": logs, "layout": env.task.layout}
 
 
 def _markdown(report: dict) -> str:
     rows = ["| condition | tutor alternates | NRMSE (retrained) | transfer alternating | "
-            "retrain alternating | collisions (transfer / retrain) |",
-            "|---|---|---|---|---|---|"]  # fmt: skip
+            "retrain alternating | collisions (transfer / retrain) | cued accuracy "
+            "(transfer / retrain) |",
+            "|---|---|---|---|---|---|---|"]  # fmt: skip
     for c in report["conditions"]:
+        cued = c["cued_sequence_accuracy"]
         rows.append(
             f"| {c['condition']} | {'yes' if c['tutor_alternates'] else 'no'} | "
             f"{c['open_loop_nrmse_retrained']:.4f} | "
             f"{c['transfer_alternating_runs']}/{c['runs']} | "
             f"{c['retrain_alternating_runs']}/{c['runs']} | "
-            f"{sum(c['transfer_collisions'])} / {sum(c['retrain_collisions'])} |"
-        )
+            f"{sum(c['transfer_collisions'])} / {sum(c['retrain_collisions'])} | "
+            + (f"{cued['transfer']:.2f} / {cued['retrain']:.2f} ({cued['sequence']}) |"
+               if cued else "- |")
+        )  # fmt: skip
     return (
         "# Robustness\n\n"
         + "\n".join(rows)
         + (
             f"\n\n{report['conditions'][0]['closed_loop_steps']} closed-loop steps per run; "
-            "a run alternates with no repeated decision, no collision and no off-course move.\n"
+            "a run alternates with no repeated decision, no collision and no off-course move. "
+            "Cued accuracy: the fraction of the cued ESNs' decisions that took the requested "
+            "loop (mean over runs).\n"
         )
     )
 

@@ -13,6 +13,16 @@ warmup = 300
 noise_placement = "pre_activation"
 """
 
+# Its cued twin (10 inputs, the winding-free target of `cued_physics`).
+SMALL_CUED_ESN_TOML = """
+preset = "cued"
+units = 300
+train_steps = 2500
+warmup = 300
+noise_placement = "pre_activation"
+target = "heading_vector"
+"""
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
