@@ -3,8 +3,16 @@
 One function joins the pieces: the dataset's inputs (sensors, plus cues for a cued
 config) and target (the tutor's unwrapped heading command), `esn.train_and_evaluate`
 (fit on the first `train_steps`, open-loop test on the rest), and the facts a closed
-loop needs later, kept in the model file: where training ended (the closed loop starts
-there, with the reservoir state carried over) and the data it came from.
+loop needs later, kept in the model file: where the closed loop starts (with the
+reservoir state carried over) and the data it came from.
+
+An uncued closed loop starts where training ended, as in the reference code. A cued one
+starts at the first decision after that: training may end with the robot in the middle of
+the stem, its reservoir integrating the cue the *training* sequence lit, and a closed loop
+that requested another letter there would contradict a decision already half taken. So
+the reservoir runs on open loop (the recorded inputs) from the end of training to the
+step the robot enters the next loop, and the closed loop starts there, the next request
+still ahead of it.
 """
 
 from __future__ import annotations
@@ -31,12 +39,24 @@ def train(
         raise UsageError(
             f"an ESN here takes 8 inputs (sensors) or 10 (with cues), not {config.n_inputs}"
         )
-    model, result = esn.train_and_evaluate(data.inputs(cues=cued), data.target, config, seed)
-    meta = data.metadata
+    inputs = data.inputs(cues=cued)
+    model, result = esn.train_and_evaluate(inputs, data.target, config, seed)
+    start = config.train_steps
+    if cued:
+        after = data.decision_steps[data.decision_steps >= config.train_steps]
+        if after.size == 0:
+            raise UsageError(
+                f"the dataset has no decision after the {config.train_steps} training steps, "
+                "so a cued closed loop has nowhere clean to start: use a longer dataset"
+            )
+        start = int(after[0])
+        if start > config.train_steps:
+            model.run(inputs[config.train_steps : start])
     result["extra"] = {
         "data_sha256": data_sha256,
-        "data_metadata": meta,
-        "closed_loop_start": [float(v) for v in data.pose[config.train_steps]],
+        "data_metadata": data.metadata,
+        "closed_loop_start": [float(v) for v in data.pose[start]],
+        "closed_loop_start_step": start,
         "open_loop": result["metrics"],
         "cued": cued,
     }
