@@ -272,23 +272,32 @@ def markdown_table(results: dict[str, Any]) -> str:
         f"# Closed loop: requested sequences, {results['steps']} steps per run",
         "",
         "| requested | cued ESN: accuracy | runs followed | uncued control: accuracy | "
-        "runs followed |",
-        "|---|---|---|---|---|",
+        "runs followed | uncued: alternation |",
+        "|---|---|---|---|---|---|",
     ]
     control = results["uncued_control"]
     for name, cued in results["sequences"].items():
         other = control.get(name)
+        if other:
+            scored = [a for a in other["alternation_accuracy"] if a is not None]
+            alternation = float(np.mean(scored)) if scored else None
+            rest = (
+                f"{format_accuracy(other['accuracy'])} | {other['followed_runs']} of "
+                f"{other['runs']} | {format_accuracy(alternation)} |"
+            )
+        else:
+            rest = "not run | - | - |"
         lines.append(
             f"| {name} | {format_accuracy(cued['accuracy'])} | {cued['followed_runs']} of "
-            f"{cued['runs']} | {format_accuracy(other['accuracy']) if other else 'not run'} | "
-            + (f"{other['followed_runs']} of {other['runs']} |" if other else "- |")
+            f"{cued['runs']} | " + rest
         )
     lines += [
         "",
         "Accuracy: the fraction of decisions that took the requested loop (mean over runs). "
         "A run *follows* a sequence when every decision matches, with no collision and no "
-        "off-course move. `random`: a fresh random sequence per run, drawn from a seed "
-        "stream the training sequence does not use.",
+        "off-course move. Alternation: the fraction of consecutive decisions that differ. "
+        "`random`: a fresh random sequence per run, drawn from a seed stream the training "
+        "sequence does not use.",
         "",
         f"Training sequence (tutor walls, repeated): `{results['training_sequence']}`",
         "",

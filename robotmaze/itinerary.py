@@ -31,8 +31,8 @@ from robotmaze.trajectory import Event
 LEFT, RIGHT = "L", "R"
 _SPELLINGS = {"L": LEFT, "A": LEFT, "R": RIGHT, "B": RIGHT}
 RANDOM = "random"  # The sequence word for a random sequence drawn from the seed.
-RANDOM_SEQUENCE_LETTERS = 64  # Length of such a sequence (repeated, so about 170 loops
-# in 65,000 steps before it comes round again).
+RANDOM_SEQUENCE_LETTERS = 64  # Letters of such a sequence; repeated, one cycle is about
+# 24,000 control steps (64 loops of about 380), so a 50,000-step dataset goes round twice.
 
 
 def parse_sequence(sequence: str) -> str:

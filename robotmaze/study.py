@@ -348,9 +348,8 @@ def rows(report: dict[str, Any]) -> list[dict[str, str]]:
     sequences = e2["sequences"]
     control = e2["uncued_control"]
     all_followed = all(s["accuracy"] == 1.0 for s in sequences.values())
-    control_alternates = all(
-        a == 1.0 for s in control.values() for a in s["alternation_accuracy"] if a is not None
-    )
+    alternations = [a for s in control.values() for a in s["alternation_accuracy"] if a is not None]
+    control_alternation = float(np.mean(alternations)) if alternations else None
     result = {
         "open_loop_uncued": (
             f"NRMSE {ol1['nrmse']['mean']:.4f} (var {ol1['nrmse']['var']:.1e}), R2 "
@@ -419,11 +418,12 @@ def rows(report: dict[str, Any]) -> list[dict[str, str]]:
                 else "Not every sequence followed in every run"
             )
             + f", {e2['steps']} steps per run; `{RANDOM}` is a fresh sequence per run. "
+            + "The uncued ESN, blind to the cues, does not follow them: "
             + (
-                "The uncued ESN, blind to the cues, keeps alternating whatever is requested."
-                if control_alternates
-                else "The uncued ESN does not follow the requests either, but it does not "
-                "always alternate."
+                "it keeps alternating whatever is requested."
+                if control_alternation == 1.0
+                else f"{_fmt(control_alternation, 2)} of its consecutive decisions alternate "
+                "(a run that fails stops alternating too)."
             ),
         ),
     }
@@ -480,9 +480,10 @@ def _write_recording(
         path, study_blueprint(layout.size, cloud, sorted(trajectories)), recording_name="study"
     ) as rec:
         analysis.log_analysis(rec, found, prefix="experiment1")
+        # On `step` from 0, beside the closed loop (step 0 = the first held-out step).
         train_steps = report["experiment1"]["config"]["train_steps"]
         time_column = [
-            rr.TimeColumn(recording.TIMELINE, sequence=np.arange(train_steps, data.steps))
+            rr.TimeColumn(recording.TIMELINE, sequence=np.arange(data.steps - train_steps))
         ]
         for name, values, color in (
             ("tutor", data.target[train_steps:], analysis.TRUTH_COLOR),
@@ -530,7 +531,7 @@ def study_blueprint(
         rrb.Vertical(
             analysis.pca_view(cloud, "experiment1"),
             rrb.TimeSeriesView(
-                name="open loop: ESN against the tutor's heading [rad]",
+                name="open loop on held-out tutor data: ESN vs tutor heading [rad]",
                 origin="/experiment1/open_loop",
             ),
             row_shares=[3, 1],
