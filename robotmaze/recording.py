@@ -48,6 +48,7 @@ TRAIL_COLOR = (90, 90, 200, 80)
 ROBOT_COLOR = (235, 235, 235)
 HEADING_COLOR = (255, 60, 60)
 COMMAND_COLOR = (80, 200, 255)
+X_COLOR, Y_COLOR = (240, 110, 80), (120, 210, 110)  # pose/x, pose/y series
 TUTOR_WALL_COLOR = (200, 0, 200)
 ZONE_COLORS = {
     "stem": (255, 200, 0, 110),  # the cue zone
@@ -57,7 +58,9 @@ ZONE_COLORS = {
     "right_intersection": (0, 160, 0, 50),
 }
 DEFAULT_ZONE_COLOR = (150, 150, 150, 50)
-CUE_BAND_ALPHA = 90  # of the cue band's fill while a cue is on
+CUE_BAND_ALPHA = 200  # of the cue band's outline while a cue is on
+CUE_BAND_LINE_RADIUS_M = 0.03
+SERIES_STYLES = {"requested": {"colors": (200, 200, 200), "widths": 3.0}}  # by series name
 LOOP_COLORS = {"L": (30, 110, 255), "R": (255, 140, 0)}  # L = top loop, R = bottom loop
 STEM_PASS_COLOR = (120, 120, 120)
 COLLISION_COLOR = (220, 0, 0)
@@ -136,7 +139,7 @@ def sequence_view(
     x and y over time (the paper's figure 7), and the requested letter against the
     decisions taken (+1 L, -1 R) with the cues."""
     return rrb.Vertical(
-        map_view(prefix, maze_size=maze_size),
+        map_view(prefix, maze_size=maze_size, name=f"maze: {name or prefix}"),
         rrb.TimeSeriesView(
             name="x and y [m]",
             origin=_bp(prefix, ""),
@@ -229,7 +232,9 @@ def _log_static(
         "maze/robot/heading": rr.Arrows2D.from_fields(colors=HEADING_COLOR, draw_order=31.0),
         "maze/robot/rays": rr.LineStrips2D.from_fields(radii=RAY_LINE_RADIUS_M, draw_order=20.0),
         "maze/decisions": rr.Points2D.from_fields(radii=DECISION_RADIUS_M, draw_order=25.0),
-        "maze/cue": rr.Boxes2D.from_fields(labels="cue", draw_order=2.0),
+        "maze/cue": rr.Boxes2D.from_fields(
+            labels="cue", radii=CUE_BAND_LINE_RADIUS_M, draw_order=2.0
+        ),
         "sensors": rr.SeriesLines(
             names=[f"{a:+.0f} deg" for a in np.degrees(trajectory.sensor_angles)],
             colors=SENSOR_COLORS,
@@ -237,9 +242,11 @@ def _log_static(
         "commands/wheels": rr.SeriesLines(names=["left", "right"]),
         "commands/heading": rr.SeriesLines(names="commanded heading", colors=COMMAND_COLOR),
         "pose/heading": rr.SeriesLines(names="heading", colors=HEADING_COLOR),
-        "pose/x": rr.SeriesLines(names="x"),
-        "pose/y": rr.SeriesLines(names="y"),
-        "cues": rr.SeriesLines(names=["right cue", "left cue"]),
+        "pose/x": rr.SeriesLines(names="x", colors=X_COLOR),
+        "pose/y": rr.SeriesLines(names="y", colors=Y_COLOR),
+        "cues": rr.SeriesLines(
+            names=["right cue", "left cue"], colors=[LOOP_COLORS["R"], LOOP_COLORS["L"]]
+        ),
         "events/stem_passes": rr.SeriesPoints(
             names="stem pass", colors=STEM_PASS_COLOR, markers="down"
         ),
@@ -252,7 +259,7 @@ def _log_static(
             colors=TUTOR_WALL_COLOR, radii=TUTOR_WALL_LINE_RADIUS_M, draw_order=15.0
         )
     for name in trajectory.series:
-        styles[f"series/{name}"] = rr.SeriesLines(names=name)
+        styles[f"series/{name}"] = rr.SeriesLines(names=name, **SERIES_STYLES.get(name, {}))
     for path, style in styles.items():
         rec.log(_join(prefix, path), style, static=True, strict=True)
 
