@@ -152,6 +152,9 @@ def _cued(condition: dict, cued_config, models, reference_data, steps: int, cl_s
         own_data, _ = dataset.generate(robot, sequence=training_sequence, steps=steps, seed=0,
                                        perturb=perturb, progress=False)  # fmt: skip
     found: dict = {"transfer": [], "retrain": []}
+    follows: dict = {"transfer": [], "retrain": []}
+    collisions: dict = {"transfer": [], "retrain": []}
+    decisions: dict = {"transfer": [], "retrain": []}
     for seed, path in models:
         model = Esn.load(path)
         start = model.metadata["extra"]["closed_loop_start"]
@@ -164,8 +167,22 @@ def _cued(condition: dict, cued_config, models, reference_data, steps: int, cl_s
                 sequence=sequence,
             )  # fmt: skip
             found[kind].append(summary["sequence_accuracy"])
+            collisions[kind].append(summary["collisions"])
+            decisions[kind].append(summary["decisions_taken"])
+            follows[kind].append(
+                summary["sequence_accuracy"] == 1.0
+                and summary["collisions"] == 0
+                and summary["off_course"] == 0
+            )
     mean = {k: float(np.mean([a or 0.0 for a in v])) for k, v in found.items()}
-    return {"sequence": sequence, **mean, "per_run": found}
+    return {
+        "sequence": sequence,
+        **mean,
+        "per_run": found,
+        "followed_runs": {k: sum(v) for k, v in follows.items()},
+        "collisions": collisions,
+        "decisions": decisions,
+    }
 
 
 def _condition(
@@ -236,8 +253,8 @@ def _condition(
 def _markdown(report: dict) -> str:
     rows = ["| condition | tutor alternates | NRMSE (retrained) | transfer alternating | "
             "retrain alternating | collisions (transfer / retrain) | cued accuracy "
-            "(transfer / retrain) |",
-            "|---|---|---|---|---|---|---|"]  # fmt: skip
+            "(transfer / retrain) | cued runs following (transfer / retrain) |",
+            "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for c in report["conditions"]:
         cued = c["cued_sequence_accuracy"]
         rows.append(
@@ -246,8 +263,10 @@ def _markdown(report: dict) -> str:
             f"{c['transfer_alternating_runs']}/{c['runs']} | "
             f"{c['retrain_alternating_runs']}/{c['runs']} | "
             f"{sum(c['transfer_collisions'])} / {sum(c['retrain_collisions'])} | "
-            + (f"{cued['transfer']:.2f} / {cued['retrain']:.2f} ({cued['sequence']}) |"
-               if cued else "- |")
+            + (f"{cued['transfer']:.2f} / {cued['retrain']:.2f} ({cued['sequence']}) | "
+               f"{cued['followed_runs']['transfer']}/{c['runs']} / "
+               f"{cued['followed_runs']['retrain']}/{c['runs']} |"
+               if cued else "- | - |")
         )  # fmt: skip
     return (
         "# Robustness\n\n"
@@ -256,7 +275,8 @@ def _markdown(report: dict) -> str:
             f"\n\n{report['conditions'][0]['closed_loop_steps']} closed-loop steps per run; "
             "a run alternates with no repeated decision, no collision and no off-course move. "
             "Cued accuracy: the fraction of the cued ESNs' decisions that took the requested "
-            "loop (mean over runs).\n"
+            "loop (mean over runs); a cued run follows when every decision does, with no "
+            "collision and no off-course move.\n"
         )
     )
 

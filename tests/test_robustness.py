@@ -51,6 +51,9 @@ def test_robustness_script_writes_every_condition(tmp_path):
         cued = condition["cued_sequence_accuracy"]
         assert cued["sequence"] == "AABB" and len(cued["per_run"]["retrain"]) == 1
         assert 0.0 <= cued["transfer"] <= 1.0 and 0.0 <= cued["retrain"] <= 1.0
+        assert (
+            0 <= cued["followed_runs"]["retrain"] <= 1 and len(cued["collisions"]["transfer"]) == 1
+        )
     assert (tmp_path / "results" / "robustness.md").read_text().startswith("# Robustness")
     assert (tmp_path / "results" / "robustness_sweep.png").stat().st_size > 1000
     paths = set(RrdReader(tmp_path / "recordings" / "robustness.rrd").store().schema()
