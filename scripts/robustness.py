@@ -282,6 +282,7 @@ def _markdown(report: dict) -> str:
 
 
 def _figure(report: dict, path: Path) -> None:
+    """The sweep: fraction of runs alternating (uncued) and following (cued) per value."""
     sweep = [c for c in report["conditions"] if c["sweep"]]
     if not sweep:
         return
@@ -295,12 +296,17 @@ def _figure(report: dict, path: Path) -> None:
     axis = sweep[0]["sweep"][0]
     x = [c["sweep"][1] for c in sweep]
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    for key, label in (("transfer_alternating_runs", "transfer (trained on the reference)"),
-                       ("retrain_alternating_runs", "retrained on this body")):  # fmt: skip
-        ax.plot(x, [c[key] / c["runs"] for c in sweep], "o-", label=label)
+    for kind in ("transfer", "retrain"):
+        ax.plot(x, [c[f"{kind}_alternating_runs"] / c["runs"] for c in sweep], "o-",
+                label=f"uncued ESN alternates ({kind})")  # fmt: skip
+    for kind, marker in (("transfer", "s:"), ("retrain", "^:")):
+        if sweep[0]["cued_sequence_accuracy"]:
+            followed = [c["cued_sequence_accuracy"]["followed_runs"][kind] for c in sweep]
+            ax.plot(x, [f / c["runs"] for f, c in zip(followed, sweep, strict=True)], marker,
+                    label=f"cued ESN follows AABB ({kind})")  # fmt: skip
     ax.plot(x, [float(c["tutor_alternates"]) for c in sweep], "k--", label="tutor alternates")
     ax.set_xlabel(axis)
-    ax.set_ylabel("fraction of runs alternating")
+    ax.set_ylabel("fraction of runs that succeed")
     ax.set_ylim(-0.05, 1.05)
     ax.legend(fontsize=8)
     fig.tight_layout()
