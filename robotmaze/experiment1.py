@@ -79,16 +79,33 @@ def run_seed(
     keep: bool = False,
 ) -> RunResult:
     """Trains one ESN and drives with it. With `keep`, the rollout and predictions stay."""
+    return train_and_drive(
+        data, config, seed, closed_loop_steps, robot=robot, perturb=perturb, keep=keep
+    )[2]
+
+
+def train_and_drive(
+    data: Dataset,
+    config: esn.EsnConfig,
+    seed: int,
+    closed_loop_steps: int,
+    *,
+    robot: str | None = None,
+    perturb: str | None = None,
+    keep: bool = False,
+) -> tuple[esn.Esn, list[float], RunResult]:
+    """`run_seed`, also returning the ESN, put back where its closed loop started (state
+    and noise), and that start pose, so that it can drive again (e.g. other requests)."""
     from robotmaze.training import train
 
     started = time.perf_counter()
     model, result = train(data, config, seed)
     trained = time.perf_counter()
-    summary, log = drive(
-        model, result["extra"]["closed_loop_start"], closed_loop_steps,
-        robot=robot, perturb=perturb, seed=seed,
-    )  # fmt: skip
-    return RunResult(
+    start = result["extra"]["closed_loop_start"]
+    checkpoint = model.checkpoint()
+    summary, log = drive(model, start, closed_loop_steps, robot=robot, perturb=perturb, seed=seed)
+    model.restore(checkpoint)
+    run = RunResult(
         seed=seed,
         open_loop=result["metrics"],
         closed_loop=summary,
@@ -101,6 +118,7 @@ def run_seed(
         trajectory=log if keep else None,
         predictions=result["predictions"] if keep else None,
     )
+    return model, start, run
 
 
 def _mean_var(values: Sequence[float]) -> dict[str, float]:

@@ -305,6 +305,29 @@ def markdown_table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def log_runs(
+    rec: Any,
+    layout: Any,
+    trajectories: dict[str, Trajectory],
+    summaries: dict[str, dict[str, dict[str, Any]]],
+    root: str = "",
+) -> None:
+    """Logs rollouts keyed "cued/SEQ" or "uncued/SEQ" under `root`, each described by its
+    summary (`summaries[kind][SEQ]`): what was requested, what was taken."""
+    from robotmaze import recording
+
+    for key, trajectory in trajectories.items():
+        kind, name = key.split("/")
+        summary = summaries[kind][name]
+        recording.log_rollout(
+            rec, layout, trajectory, prefix="/".join(p for p in (root, key) if p),
+            description=f"# {kind} ESN, requested {name}\n\n"
+            f"Requested `{summary['requested']}`, taken `{summary['decisions_taken']}`: "
+            f"accuracy {format_accuracy(summary['sequence_accuracy'])}, collisions "
+            f"{summary['collisions']}.",
+        )  # fmt: skip
+
+
 def write_recording(path: str, layout: Any, run: RunResult, results: dict[str, Any]) -> None:
     """`recordings/experiment2.rrd`: the paper's figure 7 (x and y over time for ABAB and a
     random sequence) beside the map with the cue band lit, the uncued control next to the
@@ -337,16 +360,7 @@ def write_recording(path: str, layout: Any, run: RunResult, results: dict[str, A
         recording.blueprint(*(t for t in tabs if t is not None)),
         recording_name="experiment 2",
     ) as rec:
-        for prefix, trajectory in run.trajectories.items():
-            kind, name = prefix.split("/")
-            summary = (run.cued if kind == "cued" else run.uncued)[name]
-            recording.log_rollout(
-                rec, layout, trajectory, prefix=prefix,
-                description=f"# {kind} ESN, requested {name} (seed {run.seed})\n\n"
-                f"Requested `{summary['requested']}`, taken `{summary['decisions_taken']}`: "
-                f"accuracy {format_accuracy(summary['sequence_accuracy'])}, collisions "
-                f"{summary['collisions']}.",
-            )  # fmt: skip
+        log_runs(rec, layout, run.trajectories, {"cued": run.cued, "uncued": run.uncued})
         rec.log(
             "results",
             rr.TextDocument(markdown_table(results), media_type=rr.MediaType.MARKDOWN),

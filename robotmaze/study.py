@@ -111,35 +111,16 @@ def _uncued_seed(
     robot: str | None,
 ) -> UncuedRun:
     """Trains an uncued ESN, lets it drive (alternation), then asks it for `controls`."""
-    from robotmaze.training import train
-
-    started = time.perf_counter()
-    model, result = train(data, config, seed)
+    model, start, run = experiment1.train_and_drive(
+        data, config, seed, size.closed_loop_steps, robot=robot, keep=True
+    )
     path = str(Path(model_dir) / f"uncued_{seed}.npz")
-    model.save(path, extra=result["extra"])
-    trained = time.perf_counter()
-    start = result["extra"]["closed_loop_start"]
-    checkpoint = model.checkpoint()
-    summary, log = experiment1.drive(model, start, size.closed_loop_steps, robot=robot, seed=seed)
-    model.restore(checkpoint)
+    model.save(path, extra={"closed_loop_start": start})
     trajectories: dict[str, Trajectory] = {}
     control = experiment2.follow(
         model, start, controls, seed, size.closed_loop_steps, robot=robot, perturb=None,
         keep=True, prefix="uncued", trajectories=trajectories,
     )  # fmt: skip
-    run = experiment1.RunResult(
-        seed=seed,
-        open_loop=result["metrics"],
-        closed_loop=summary,
-        timings={
-            "fit_s": result["timings"]["fit_seconds"],
-            "open_loop_s": result["timings"]["run_seconds"],
-            "closed_loop_s": time.perf_counter() - trained,
-            "total_s": time.perf_counter() - started,
-        },
-        trajectory=log,
-        predictions=result["predictions"],
-    )
     return UncuedRun(run, control, trajectories, path)
 
 
@@ -492,16 +473,10 @@ def _write_recording(
             entity = f"experiment1/open_loop/{name}"
             rec.log(entity, rr.SeriesLines(names=name, colors=color), static=True, strict=True)
             rec.send_columns(entity, time_column, rr.Scalars.columns(scalars=values), strict=True)
-        for prefix, trajectory in trajectories.items():
-            kind, name = prefix.split("/")
-            summaries = best_cued.cued if kind == "cued" else best.control
-            summary = summaries[name]
-            recording.log_rollout(
-                rec, layout, trajectory, prefix=f"experiment2/{prefix}",
-                description=f"# {kind} ESN, requested {name}\n\nRequested "
-                f"`{summary['requested']}`, taken `{summary['decisions_taken']}`: accuracy "
-                f"{_fmt(summary['sequence_accuracy'])}.",
-            )  # fmt: skip
+        experiment2.log_runs(
+            rec, layout, trajectories, {"cued": best_cued.cued, "uncued": best.control},
+            root="experiment2",
+        )  # fmt: skip
         rec.log(
             "results",
             rr.TextDocument(markdown(report), media_type=rr.MediaType.MARKDOWN),
