@@ -33,6 +33,12 @@ def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
             os.unlink(tmp)
 
 
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Writes `text` (a markdown report, say), atomically."""
+    with atomic_path(path, Path(path).suffix) as tmp:
+        tmp.write_text(text)
+
+
 def write_json(path: str | os.PathLike, data: Any) -> None:
     """Writes `data` as indented JSON, atomically."""
     with atomic_path(path, ".json") as tmp:

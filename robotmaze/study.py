@@ -151,7 +151,7 @@ def run(
     from tqdm import tqdm
 
     from robotmaze import analysis, dataset
-    from robotmaze.files import atomic_path, write_json
+    from robotmaze.files import write_json, write_text
 
     configs = {"uncued": esn.load_config(uncued_config), "cued": esn.load_config(cued_config)}
     if configs["uncued"].n_inputs != 8 or configs["cued"].n_inputs != 10:
@@ -255,8 +255,7 @@ def run(
 
     say("writing the report and the recording")
     write_json(out, report)
-    with atomic_path(Path(out).with_suffix(".md"), ".md") as tmp:
-        Path(tmp).write_text(markdown(report))
+    write_text(Path(out).with_suffix(".md"), markdown(report))
     _write_recording(rrd, found, best, best_cued, data, report)
     say(f"done: {out}, {Path(out).with_suffix('.md')}, {rrd}")
     return report

@@ -47,7 +47,7 @@ def main() -> int:
 
     from robotmaze import dataset, esn, experiment1
     from robotmaze.errors import UsageError
-    from robotmaze.files import write_json
+    from robotmaze.files import write_json, write_text
 
     try:
         if args.runs < 1 or args.closed_loop_steps < 1 or args.workers < 1:
@@ -92,7 +92,7 @@ def main() -> int:
     if args.analysis_steps > 0:
         results["analysis"] = _analyse_best(data, config, ranked[-1].seed, args)
     write_json(args.out, results)
-    args.out.with_suffix(".md").write_text(experiment1.markdown_table(results))
+    write_text(args.out.with_suffix(".md"), experiment1.markdown_table(results))
     import robotmaze
 
     layout = robotmaze.load(args.robot).task.layout

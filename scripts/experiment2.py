@@ -56,7 +56,7 @@ def main() -> int:
 
     from robotmaze import dataset, esn
     from robotmaze.errors import UsageError
-    from robotmaze.files import write_json
+    from robotmaze.files import write_json, write_text
 
     try:
         if args.runs < 1 or args.closed_loop_steps < 1 or args.workers < 1:
@@ -112,7 +112,7 @@ def main() -> int:
     best = max(runs, key=experiment2.score)
     results["recorded_seed"] = best.seed
     write_json(args.out, results)
-    args.out.with_suffix(".md").write_text(experiment2.markdown_table(results))
+    write_text(args.out.with_suffix(".md"), experiment2.markdown_table(results))
     import robotmaze
 
     layout = robotmaze.load(args.robot).task.layout

@@ -70,7 +70,7 @@ def main() -> int:
 
     from robotmaze import esn, robot
     from robotmaze.errors import UsageError
-    from robotmaze.files import write_json
+    from robotmaze.files import write_json, write_text
 
     try:
         for path in args.robots:
@@ -122,7 +122,7 @@ def main() -> int:
     report = {"conditions": [r["metrics"] for r in results], "config": config.to_dict(),
               "seeds": seeds, "seconds": time.perf_counter() - started}  # fmt: skip
     write_json(args.out, report)
-    args.out.with_suffix(".md").write_text(_markdown(report))
+    write_text(args.out.with_suffix(".md"), _markdown(report))
     _figure(report, args.out.with_name("robustness_sweep.png"))
     _recording(results, args.rrd)
     print(_markdown(report))
