@@ -2,10 +2,11 @@
 
 import os
 
+__version__ = "0.1.0"  # Before the imports below: lower modules record it in their files.
+
 # Headless rendering; dm_control reads this when it is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from robotmaze.task import load
+from robotmaze.world.task import load
 
 __all__ = ["load"]
-__version__ = "0.1.0"

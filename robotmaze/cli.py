@@ -37,16 +37,17 @@ def _npz_path(text: str) -> Path:
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
-    from robotmaze import recording, rollout
+    from robotmaze.control import rollout
+    from robotmaze.control.tutor import BraitenbergTutor
     from robotmaze.files import write_json
-    from robotmaze.itinerary import resolve_sequence
-    from robotmaze.task import CONTROL_TIMESTEP_S, load
-    from robotmaze.tutor import BraitenbergTutor
+    from robotmaze.recording import rollout_log as recording
+    from robotmaze.world.itinerary import resolve_sequence
+    from robotmaze.world.task import CONTROL_TIMESTEP_S, load
 
     sequence = resolve_sequence(args.sequence, args.seed)
     if args.controller == "esn":
-        from robotmaze.esn import Esn
-        from robotmaze.esn_policy import EsnPolicy
+        from robotmaze.control.esn_policy import EsnPolicy
+        from robotmaze.reservoir.esn import Esn
 
         if not args.model:
             raise UsageError("--controller esn needs --model PATH (from `robotmaze train`)")
@@ -125,8 +126,8 @@ def _describe(summary: dict) -> str:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
-    from robotmaze import dataset
-    from robotmaze.itinerary import resolve_sequence
+    from robotmaze.learning import dataset
+    from robotmaze.world.itinerary import resolve_sequence
 
     out = args.out
     data, _ = dataset.generate(
@@ -149,8 +150,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from robotmaze import training
     from robotmaze.files import write_json
+    from robotmaze.learning import training
 
     out = args.out
     model, result = training.train_file(args.data, args.config, args.seed)
@@ -176,7 +177,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_analyse(args: argparse.Namespace) -> int:
-    from robotmaze import analysis
+    from robotmaze.analysis import reservoir_analysis as analysis
 
     results = analysis.analyse(
         args.model,
@@ -202,7 +203,7 @@ def _cmd_analyse(args: argparse.Namespace) -> int:
 
 
 def _cmd_check_robot(args: argparse.Namespace) -> int:
-    from robotmaze.robot import check_robot
+    from robotmaze.world.robot import check_robot
 
     params = check_robot(args.robot)
     report = {
@@ -228,8 +229,8 @@ def _cmd_check_robot(args: argparse.Namespace) -> int:
 def _cmd_study(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from robotmaze import study
-    from robotmaze.dataset import Dataset
+    from robotmaze.experiments import study
+    from robotmaze.learning.dataset import Dataset
 
     size = study.SIZES["full" if args.full else "quick"]
     overrides = {
@@ -266,7 +267,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 def dataset_defaults() -> dict[str, float]:
     """Defaults of `robotmaze generate`, from the dataset module."""
-    from robotmaze import dataset
+    from robotmaze.learning import dataset
 
     return {"steps": dataset.DEFAULT_STEPS, "heading_noise_rad": dataset.DEFAULT_HEADING_NOISE_RAD}
 

@@ -45,11 +45,13 @@ def main() -> int:
     from scipy import sparse
 
     import robotmaze
-    from robotmaze import esn, recording, rollout
-    from robotmaze.esn_policy import EsnPolicy
+    from robotmaze.control import rollout
+    from robotmaze.control.esn_policy import EsnPolicy
+    from robotmaze.control.tutor import BraitenbergTutor
     from robotmaze.files import write_json
-    from robotmaze.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S
-    from robotmaze.tutor import BraitenbergTutor
+    from robotmaze.recording import rollout_log as recording
+    from robotmaze.reservoir import esn
+    from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S
 
     rows: dict[str, dict[str, float]] = {}
     substeps = round(CONTROL_TIMESTEP_S / PHYSICS_TIMESTEP_S)

@@ -45,9 +45,11 @@ def main() -> int:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    from robotmaze import dataset, esn, experiment1
     from robotmaze.errors import UsageError
+    from robotmaze.experiments import experiment1
     from robotmaze.files import write_json, write_text
+    from robotmaze.learning import dataset
+    from robotmaze.reservoir import esn
 
     try:
         if args.runs < 1 or args.closed_loop_steps < 1 or args.workers < 1:
@@ -112,7 +114,8 @@ def _analyse_best(data, config, seed: int, args: argparse.Namespace) -> dict:
     """PCA and decoding (`robotmaze analyse`) of the best run's ESN, retrained from its seed."""
     import tempfile
 
-    from robotmaze import analysis, training
+    from robotmaze.analysis import reservoir_analysis as analysis
+    from robotmaze.learning import training
 
     model, result = training.train(data, config, seed)
     with tempfile.TemporaryDirectory() as tmp:

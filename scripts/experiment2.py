@@ -23,7 +23,7 @@ from pathlib import Path
 
 
 def main() -> int:
-    from robotmaze import experiment2
+    from robotmaze.experiments import experiment2
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=10)
@@ -54,9 +54,10 @@ def main() -> int:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    from robotmaze import dataset, esn
     from robotmaze.errors import UsageError
     from robotmaze.files import write_json, write_text
+    from robotmaze.learning import dataset
+    from robotmaze.reservoir import esn
 
     try:
         if args.runs < 1 or args.closed_loop_steps < 1 or args.workers < 1:

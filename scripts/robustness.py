@@ -68,9 +68,10 @@ def main() -> int:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    from robotmaze import esn, robot
     from robotmaze.errors import UsageError
     from robotmaze.files import write_json, write_text
+    from robotmaze.reservoir import esn
+    from robotmaze.world import robot
 
     try:
         for path in args.robots:
@@ -78,11 +79,11 @@ def main() -> int:
         config = esn.load_config(args.config)
         cued_config = esn.load_config(args.cued_config) if args.cued_sequence else None
         if args.cued_sequence:
-            from robotmaze.itinerary import parse_sequence
+            from robotmaze.world.itinerary import parse_sequence
 
             parse_sequence(args.cued_sequence)
         conditions = _conditions(args)
-        from robotmaze import variations
+        from robotmaze.world import variations
 
         for condition in conditions:
             variations.parse(condition["perturb"])
@@ -92,7 +93,8 @@ def main() -> int:
 
     import tempfile
 
-    from robotmaze import dataset, experiment2
+    from robotmaze.experiments import experiment2
+    from robotmaze.learning import dataset
 
     started = time.perf_counter()
     seeds = list(range(args.runs))
@@ -131,7 +133,7 @@ def main() -> int:
 
 def _train_reference(data, config, seed: int, folder: Path, kind: str) -> tuple[str, int, Path]:
     """An ESN trained on the reference robot's data, saved for the transfer runs."""
-    from robotmaze import training
+    from robotmaze.learning import training
 
     model, result = training.train(data, config, seed)
     path = folder / f"reference_{kind}_{seed}.npz"
@@ -142,8 +144,9 @@ def _train_reference(data, config, seed: int, folder: Path, kind: str) -> tuple[
 def _cued(condition: dict, cued_config, models, reference_data, steps: int, cl_steps: int,
           sequence: str, training_sequence: str) -> dict:  # fmt: skip
     """The cued ESNs on this body: transfer and retrain, asked for `sequence`."""
-    from robotmaze import dataset, experiment1, training
-    from robotmaze.esn import Esn
+    from robotmaze.experiments import experiment1
+    from robotmaze.learning import dataset, training
+    from robotmaze.reservoir.esn import Esn
 
     robot, perturb = condition["robot"], condition["perturb"]
     if robot is None and perturb is None:
@@ -191,10 +194,12 @@ def _condition(
 ) -> dict:  # fmt: skip
     """Tutor check, transfer and retrain for one condition (runs in a worker)."""
     import robotmaze
-    from robotmaze import dataset, experiment1, rollout, training
-    from robotmaze.esn import Esn
-    from robotmaze.task import CONTROL_TIMESTEP_S
-    from robotmaze.tutor import BraitenbergTutor
+    from robotmaze.control import rollout
+    from robotmaze.control.tutor import BraitenbergTutor
+    from robotmaze.experiments import experiment1
+    from robotmaze.learning import dataset, training
+    from robotmaze.reservoir.esn import Esn
+    from robotmaze.world.task import CONTROL_TIMESTEP_S
 
     robot, perturb = condition["robot"], condition["perturb"]
     env = robotmaze.load(robot, tutor_walls=True, time_limit=float("inf"), perturb=perturb)
@@ -316,7 +321,7 @@ def _figure(report: dict, path: Path) -> None:
 
 
 def _recording(results: list[dict], path: Path) -> None:
-    from robotmaze import recording
+    from robotmaze.recording import rollout_log as recording
 
     views, parts = [], []
     for i, result in enumerate(results):

@@ -35,10 +35,12 @@ def main() -> int:
     import optuna
 
     import robotmaze
-    from robotmaze import dataset, esn, rollout
-    from robotmaze.esn_policy import EsnPolicy
+    from robotmaze.control import rollout
+    from robotmaze.control.esn_policy import EsnPolicy
     from robotmaze.files import write_json
-    from robotmaze.task import CONTROL_TIMESTEP_S
+    from robotmaze.learning import dataset
+    from robotmaze.reservoir import esn
+    from robotmaze.world.task import CONTROL_TIMESTEP_S
 
     if args.data:
         data = dataset.Dataset.load(args.data)

@@ -40,7 +40,7 @@ def rerun_env(tmp_path):
 @pytest.fixture(scope="session")
 def tutor_data_50k():
     """The experiment-1 tutor dataset (50,000 steps, seed 0): about 15 s to make."""
-    from robotmaze import dataset
+    from robotmaze.learning import dataset
 
     data, _ = dataset.generate(steps=50_000, seed=0, progress=False)
     return data
@@ -49,7 +49,8 @@ def tutor_data_50k():
 @pytest.fixture(scope="session")
 def physics_model_path(tutor_data_50k, tmp_path_factory):
     """A model file (`uncued_physics`, seed 0) that alternates in closed loop."""
-    from robotmaze import esn, training
+    from robotmaze.learning import training
+    from robotmaze.reservoir import esn
 
     model, result = training.train(tutor_data_50k, esn.load_config("uncued_physics"), 0)
     path = tmp_path_factory.mktemp("model") / "model.npz"
@@ -61,7 +62,8 @@ def physics_model_path(tutor_data_50k, tmp_path_factory):
 def cued_data_50k():
     """The experiment-2 tutor dataset: tutor walls force the random training sequence of
     seed 0 while cues are lit (50,000 steps): about 15 s to make."""
-    from robotmaze import dataset, experiment2
+    from robotmaze.experiments import experiment2
+    from robotmaze.learning import dataset
 
     sequence = experiment2.training_sequence(0)
     data, _ = dataset.generate(sequence=sequence, steps=50_000, seed=0, progress=False)
@@ -71,7 +73,8 @@ def cued_data_50k():
 @pytest.fixture(scope="session")
 def cued_model_path(cued_data_50k, tmp_path_factory):
     """A cued model file (`cued_physics`, seed 0): about 20 s to train."""
-    from robotmaze import esn, training
+    from robotmaze.learning import training
+    from robotmaze.reservoir import esn
 
     model, result = training.train(cued_data_50k, esn.load_config("cued_physics"), 0)
     path = tmp_path_factory.mktemp("cued_model") / "cued.npz"

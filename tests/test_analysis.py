@@ -1,4 +1,4 @@
-"""Tests for `robotmaze.analysis`: the next decision is read from the reservoir, not the sensors.
+"""Tests for the reservoir analysis: the next decision is read from the reservoir, not the sensors.
 
 One real model (the `uncued_physics` preset on 50,000 tutor steps, seed 0: the ESN that
 alternates in `test_closed_loop.py`) drives a short closed loop; everything else runs on
@@ -13,9 +13,11 @@ import numpy as np
 import pytest
 import rerun.chunk as rrc
 
-from robotmaze import analysis, esn, rollout
+from robotmaze.analysis import reservoir_analysis as analysis
+from robotmaze.control import rollout
 from robotmaze.errors import UsageError
-from robotmaze.esn import Esn
+from robotmaze.reservoir import esn
+from robotmaze.reservoir.esn import Esn
 
 CLOSED_LOOP_STEPS = 3_000  # About 8 loops, 8 stem passes, ~350 stem samples.
 SYNTHETIC_LOOP_STEPS = 100

@@ -8,7 +8,8 @@ About a minute on 2 cores.
 
 import pytest
 
-from robotmaze import esn, experiment1
+from robotmaze.experiments import experiment1
+from robotmaze.reservoir import esn
 
 CLOSED_LOOP_STEPS = 2_500  # About 6 decisions.
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import robotmaze
-from robotmaze import dataset
 from robotmaze.errors import UsageError
+from robotmaze.learning import dataset
 
 STEPS = 1_200
 

@@ -11,10 +11,10 @@ import pytest
 from reservoirpy.nodes import Reservoir
 from scipy import sparse
 
-from robotmaze import esn as esn_module
-from robotmaze import targets
 from robotmaze.errors import UsageError
-from robotmaze.esn import (
+from robotmaze.reservoir import esn as esn_module
+from robotmaze.reservoir import targets
+from robotmaze.reservoir.esn import (
     PRESETS,
     Esn,
     EsnConfig,

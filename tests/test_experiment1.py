@@ -10,7 +10,8 @@ import pytest
 from conftest import SMALL_ESN_TOML
 from rerun.chunk import RrdReader
 
-from robotmaze import dataset, esn, training
+from robotmaze.learning import dataset, training
+from robotmaze.reservoir import esn
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robotmaze import experiment2, itinerary
 from robotmaze.errors import UsageError
-from robotmaze.trajectory import Event, Trajectory
+from robotmaze.experiments import experiment2
+from robotmaze.world import itinerary
+from robotmaze.world.trajectory import Event, Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 2_400  # About 6 decisions.

@@ -1,7 +1,7 @@
 """What counts as a closed-loop failure, and which comes first."""
 
-from robotmaze import rollout
-from robotmaze.trajectory import Event, Trajectory
+from robotmaze.control import rollout
+from robotmaze.world.trajectory import Event, Trajectory
 
 
 def _log(events, steps=3000, collisions=()):

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from robotmaze import robot, task
+from robotmaze.world import robot, task
 
 ROBOTS = sorted(robot.shipped_robots())
 SIMULATED_S = 2.0
@@ -59,7 +59,7 @@ def test_reference_robot_matches_the_paper_layout():
 
 def test_arena_layout_is_the_reference_geometry():
     env_physics = task.Physics.from_mjcf_model(task.compose(robot.check_robot(None))[0])
-    from robotmaze.maze import MazeLayout
+    from robotmaze.world.maze import MazeLayout
 
     layout = MazeLayout.from_model(env_physics.model.ptr)
     assert layout.size == (3.0, 5.0)

@@ -1,4 +1,4 @@
-"""Tests for `robotmaze.recording`: write a synthetic rollout, then read the .rrd back."""
+"""Tests for the rollout recording: write a synthetic rollout, then read the .rrd back."""
 
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ import pytest
 import rerun as rr
 import rerun.chunk as rrc
 
-from robotmaze.maze import TUTOR_WALLS, MazeLayout
-from robotmaze.recording import log_rollout, write_rollout
-from robotmaze.trajectory import NUM_SENSORS, Event, Trajectory
+from robotmaze.recording.rollout_log import log_rollout, write_rollout
+from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
+from robotmaze.world.trajectory import NUM_SENSORS, Event, Trajectory
 
 RERUN_CLI = pathlib.Path(sys.executable).with_name("rerun")
 WALL_THICKNESS_M = 0.05

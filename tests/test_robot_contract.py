@@ -6,8 +6,9 @@ import sys
 import pytest
 
 import robotmaze
-from robotmaze import robot, rollout, task
-from robotmaze.tutor import BraitenbergTutor
+from robotmaze.control import rollout
+from robotmaze.control.tutor import BraitenbergTutor
+from robotmaze.world import robot, task
 
 REFERENCE = robot.shipped_robots()["reference"].read_text()
 

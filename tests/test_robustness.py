@@ -9,7 +9,7 @@ import pytest
 from conftest import SMALL_CUED_ESN_TOML, SMALL_ESN_TOML
 from rerun.chunk import RrdReader
 
-from robotmaze import robot
+from robotmaze.world import robot
 
 ROOT = Path(__file__).resolve().parent.parent
 

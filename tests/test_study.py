@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import rerun.chunk as rrc
 
-from robotmaze import experiment2, study
+from robotmaze.experiments import experiment2, study
 
 RERUN_CLI = str(Path(sys.executable).with_name("rerun"))
 

@@ -6,9 +6,9 @@ from absl.testing import absltest
 from dm_env import test_utils
 
 import robotmaze
-from robotmaze import task
-from robotmaze.maze import TUTOR_WALLS
-from robotmaze.tutor import BraitenbergTutor
+from robotmaze.control.tutor import BraitenbergTutor
+from robotmaze.world import task
+from robotmaze.world.maze import TUTOR_WALLS
 
 
 class ContractTest(test_utils.EnvironmentTestMixin, absltest.TestCase):

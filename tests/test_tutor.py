@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 import robotmaze
-from robotmaze import drive, robot, rollout, task
-from robotmaze.tutor import BraitenbergTutor
+from robotmaze.control import drive, rollout
+from robotmaze.control.tutor import BraitenbergTutor
+from robotmaze.world import robot, task
 
 LOOPS = 10
 STEPS = 4_200  # About 380 steps per loop at 2 cm per step.

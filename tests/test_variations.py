@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import robotmaze
-from robotmaze import variations
 from robotmaze.errors import UsageError
+from robotmaze.world import variations
 
 
 def _env(perturb=None, seed=0):

@@ -30,8 +30,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from robotmaze.files import atomic_path
-from robotmaze.maze import TUTOR_WALLS, MazeLayout
-from robotmaze.trajectory import NUM_SENSORS, Trajectory
+from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
+from robotmaze.world.trajectory import NUM_SENSORS, Trajectory
 
 TIMELINE = "step"
 ROBOT_RADIUS_M = 0.1

@@ -14,9 +14,10 @@ import collections
 
 import numpy as np
 
-from robotmaze import drive
-from robotmaze.esn import Esn
-from robotmaze.robot import RobotParams
+from robotmaze.control import drive
+from robotmaze.reservoir.esn import Esn
+from robotmaze.world.geometry import wrap_angle
+from robotmaze.world.robot import RobotParams
 
 
 class EsnPolicy:
@@ -53,7 +54,7 @@ class EsnPolicy:
         if self.esn.config.target == "heading":
             self.heading_command = heading
         else:
-            self.heading_command += float(drive.wrap_angle(heading - self.heading_command))
+            self.heading_command += float(wrap_angle(heading - self.heading_command))
         return drive.wheel_speeds(
             self.heading_command, float(observation["pose"][2]), self.robot, self.control_timestep
         )

@@ -30,11 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze import esn, experiment1, experiment2
-from robotmaze.dataset import Dataset
 from robotmaze.errors import UsageError
-from robotmaze.itinerary import RANDOM
-from robotmaze.trajectory import Trajectory
+from robotmaze.experiments import experiment1, experiment2
+from robotmaze.learning.dataset import Dataset
+from robotmaze.reservoir import esn
+from robotmaze.world.itinerary import RANDOM
+from robotmaze.world.trajectory import Trajectory
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,8 +151,9 @@ def run(
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    from robotmaze import analysis, dataset
+    from robotmaze.analysis import reservoir_analysis as analysis
     from robotmaze.files import write_json, write_text
+    from robotmaze.learning import dataset
 
     configs = {"uncued": esn.load_config(uncued_config), "cued": esn.load_config(cued_config)}
     if configs["uncued"].n_inputs != 8 or configs["cued"].n_inputs != 10:
@@ -450,7 +452,8 @@ def _write_recording(
     """`recordings/study.rrd` (see `study_blueprint`)."""
     import rerun as rr
 
-    from robotmaze import analysis, recording
+    from robotmaze.analysis import reservoir_analysis as analysis
+    from robotmaze.recording import rollout_log as recording
 
     layout = found.layout
     projection = np.asarray(found.pca_result["projection"])
@@ -494,7 +497,8 @@ def study_blueprint(
     sequence: the map with the cue band, x and y, requested against taken), the report."""
     import rerun.blueprint as rrb
 
-    from robotmaze import analysis, recording
+    from robotmaze.analysis import reservoir_analysis as analysis
+    from robotmaze.recording import rollout_log as recording
 
     exp1 = rrb.Horizontal(
         rrb.Vertical(

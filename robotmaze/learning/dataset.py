@@ -24,12 +24,16 @@ from typing import Any
 
 import numpy as np
 
+from robotmaze import __version__
+from robotmaze.control import rollout
+from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.errors import UsageError
 from robotmaze.files import atomic_path
-from robotmaze.itinerary import parse_sequence
+from robotmaze.world.itinerary import NUM_CUES, parse_sequence
+from robotmaze.world.robot import NUM_RANGEFINDERS
+from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S, load
 
 DEFAULT_HEADING_NOISE_RAD = 0.1
-DEFAULT_NOISE_CORRELATION_STEPS = 0.0
 DEFAULT_STEPS = 50_000
 FORMAT = "robotmaze.dataset/1"
 # Loop labels as stored: 0 none (before the first decision / after the last), 1 L, 2 R.
@@ -38,8 +42,8 @@ LOOP_LETTERS = {code: letter for letter, code in LOOP_CODES.items()}
 
 # name -> (dtype kind, trailing shape); the first axis is the step (or event) axis.
 _PER_STEP = {
-    "ranges": ("f", (8,)),
-    "cues": ("f", (2,)),
+    "ranges": ("f", (NUM_RANGEFINDERS,)),
+    "cues": ("f", (NUM_CUES,)),
     "target": ("f", ()),
     "wheel_commands": ("f", (2,)),
     "pose": ("f", (3,)),
@@ -157,7 +161,6 @@ def generate(
     steps: int = DEFAULT_STEPS,
     seed: int = 0,
     heading_noise_rad: float = DEFAULT_HEADING_NOISE_RAD,
-    noise_correlation_steps: float = DEFAULT_NOISE_CORRELATION_STEPS,
     perturb: str | None = None,
     progress: bool = True,
 ) -> tuple[Dataset, Any]:
@@ -166,11 +169,6 @@ def generate(
     Returns:
       The dataset and the rollout's `Trajectory` (for recordings).
     """
-    import robotmaze
-    from robotmaze import rollout
-    from robotmaze.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S, load
-    from robotmaze.tutor import BraitenbergTutor
-
     sequence = parse_sequence(sequence)
     if heading_noise_rad < 0:
         raise UsageError(f"heading noise must be >= 0 rad, got {heading_noise_rad}")
@@ -180,7 +178,6 @@ def generate(
         env.task.robot,
         CONTROL_TIMESTEP_S,
         heading_noise_rad=heading_noise_rad,
-        noise_correlation_steps=noise_correlation_steps,
         random=np.random.default_rng(seed),
     )
     log = rollout.run(env, tutor, steps, progress=progress, description="generate")
@@ -213,11 +210,10 @@ def generate(
             "physics_timestep_s": PHYSICS_TIMESTEP_S,
             "control_timestep_s": CONTROL_TIMESTEP_S,
             "heading_noise_rad": heading_noise_rad,
-            "noise_correlation_steps": noise_correlation_steps,
             "perturbations": env.task.perturbations.to_dict(),
             "collisions": int(log.collisions.sum()),
             "decisions": "".join(e.label for e in decisions),
-            "version": robotmaze.__version__,
+            "version": __version__,
         },
     )
     return dataset, log

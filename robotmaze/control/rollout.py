@@ -18,8 +18,8 @@ from dm_control.rl import control
 from tqdm import tqdm
 
 from robotmaze.errors import UsageError
-from robotmaze.itinerary import sequence_accuracy
-from robotmaze.trajectory import Trajectory
+from robotmaze.world.itinerary import sequence_accuracy
+from robotmaze.world.trajectory import Trajectory
 
 # A loop of the 8 takes about 380 control steps: this long without a stem pass is a stall.
 STALL_STEPS = 1_000

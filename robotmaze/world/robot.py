@@ -16,9 +16,9 @@ import mujoco
 import numpy as np
 
 from robotmaze.errors import UsageError, first_line
-from robotmaze.geometry import rotation_matrix
+from robotmaze.world.geometry import rotation_matrix
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 ROBOTS_DIR = MODELS_DIR / "robots"
 DEFAULT_ROBOT = "reference"
 

@@ -1,9 +1,14 @@
-"""Small geometry helpers shared by the robot checks, the maze and the task."""
+"""Small geometry helpers shared by the robot checks, the maze, the task and the controllers."""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
+
+
+def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
+    """Wraps an angle [rad] to [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
 def rotation_matrix(quat: np.ndarray) -> np.ndarray:

@@ -11,7 +11,8 @@ import dataclasses
 
 import numpy as np
 
-NUM_SENSORS = 8
+from robotmaze.world.robot import NUM_RANGEFINDERS as NUM_SENSORS
+
 # The paper's sensor directions: linspace(-90, 90, 10) degrees without its ends.
 _PAPER_ANGLES = np.radians(np.linspace(-70.0, 70.0, NUM_SENSORS))
 

@@ -12,7 +12,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from robotmaze.geometry import rotation_matrix
+from robotmaze.world.geometry import rotation_matrix
 
 # Tutor-wall names in the arena, in the order of `Trajectory.tutor_walls` columns.
 TUTOR_WALLS = ("tutor_left_up", "tutor_left_down", "tutor_right_down", "tutor_right_up")

@@ -31,13 +31,12 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
-from robotmaze import variations
-from robotmaze.drive import wrap_angle
 from robotmaze.errors import first_line
-from robotmaze.geometry import ray_segment_distances
-from robotmaze.itinerary import Itinerary
-from robotmaze.maze import WALL_GROUP, MazeLayout
-from robotmaze.robot import (
+from robotmaze.world import variations
+from robotmaze.world.geometry import ray_segment_distances, wrap_angle
+from robotmaze.world.itinerary import NUM_CUES, Itinerary
+from robotmaze.world.maze import WALL_GROUP, MazeLayout
+from robotmaze.world.robot import (
     CHASSIS,
     MODELS_DIR,
     WHEEL_ACTUATORS,
@@ -45,8 +44,8 @@ from robotmaze.robot import (
     RobotParams,
     check_robot,
 )
-from robotmaze.trajectory import Event
-from robotmaze.variations import Perturbations
+from robotmaze.world.trajectory import Event
+from robotmaze.world.variations import Perturbations
 
 ARENA_PATH = MODELS_DIR / "arenas" / "eight_maze.xml"
 
@@ -255,7 +254,7 @@ class EightMaze(base.Task):
             extra = ray_segment_distances(origins, directions, self.layout.tutor_walls[walls])
             tutor = np.minimum(distances, extra)
         x, y = physics.position()
-        cues = self.itinerary.cues(x, y) if self.use_cues else np.zeros(2)
+        cues = self.itinerary.cues(x, y) if self.use_cues else np.zeros(NUM_CUES)
         return collections.OrderedDict(
             ranges=distances / cutoffs,
             tutor_ranges=tutor / cutoffs,

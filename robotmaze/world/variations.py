@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from robotmaze.errors import UsageError
-from robotmaze.geometry import rotation_matrix
+from robotmaze.world.geometry import rotation_matrix
 
 
 @dataclasses.dataclass(frozen=True)

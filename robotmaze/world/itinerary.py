@@ -25,10 +25,11 @@ import dataclasses
 import numpy as np
 
 from robotmaze.errors import UsageError
-from robotmaze.maze import TUTOR_WALLS, MazeLayout
-from robotmaze.trajectory import Event
+from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
+from robotmaze.world.trajectory import Event
 
 LEFT, RIGHT = "L", "R"
+NUM_CUES = 2  # [right_cue, left_cue]
 _SPELLINGS = {"L": LEFT, "A": LEFT, "R": RIGHT, "B": RIGHT}
 RANDOM = "random"  # The sequence word for a random sequence drawn from the seed.
 RANDOM_SEQUENCE_LETTERS = 64  # Letters of such a sequence; repeated, one cycle is about
@@ -123,7 +124,7 @@ class Itinerary:
     def cues(self, x: float, y: float) -> np.ndarray:
         """(2,) [right_cue, left_cue] at position (x, y): the requested letter, in the band."""
         _, ymin, _, ymax = self.layout.cue_band
-        cue = np.zeros(2)
+        cue = np.zeros(NUM_CUES)
         if ymin <= y <= ymax:
             cue[0 if self.requested == RIGHT else 1] = 1.0
         return cue

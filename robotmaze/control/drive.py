@@ -12,17 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from robotmaze.robot import RobotParams
+from robotmaze.world.geometry import wrap_angle
+from robotmaze.world.robot import RobotParams
 
 # The paper's constant speed: 2 units per step, 1 unit = 1 cm.
 SPEED_M_PER_STEP = 0.02
 # Fraction of the heading error closed per control step (1 = all of it).
 HEADING_GAIN = 1.0
-
-
-def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
-    """Wraps an angle [rad] to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
 def wheel_speeds(

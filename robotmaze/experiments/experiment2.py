@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze import esn
-from robotmaze.dataset import Dataset
-from robotmaze.experiment1 import drive
-from robotmaze.itinerary import LEFT, RANDOM, parse_sequence, random_sequence
-from robotmaze.trajectory import Trajectory
+from robotmaze.experiments.experiment1 import drive
+from robotmaze.learning.dataset import Dataset
+from robotmaze.reservoir import esn
+from robotmaze.world.itinerary import LEFT, RANDOM, parse_sequence, random_sequence
+from robotmaze.world.trajectory import Trajectory
 
 PAPER_SEQUENCES = ("ABAB", "AABB", "AABAABBBABBAABAB")  # The paper's figure 7 and text.
 DEFAULT_SEQUENCES = (*PAPER_SEQUENCES, RANDOM)
@@ -140,7 +140,7 @@ def run_seed(
 ) -> RunResult:
     """Trains the cued ESN (and, given `uncued_data`, the uncued control) with `seed` and
     lets each drive `steps` steps per requested sequence."""
-    from robotmaze.training import train
+    from robotmaze.learning.training import train
 
     started = time.perf_counter()
     cued_config = cued_config or esn.load_config(CUED_CONFIG)
@@ -314,7 +314,7 @@ def log_runs(
 ) -> None:
     """Logs rollouts keyed "cued/SEQ" or "uncued/SEQ" under `root`, each described by its
     summary (`summaries[kind][SEQ]`): what was requested, what was taken."""
-    from robotmaze import recording
+    from robotmaze.recording import rollout_log as recording
 
     for key, trajectory in trajectories.items():
         kind, name = key.split("/")
@@ -335,7 +335,7 @@ def write_recording(path: str, layout: Any, run: RunResult, results: dict[str, A
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from robotmaze import recording
+    from robotmaze.recording import rollout_log as recording
 
     def pair(names: Sequence[str], title: str) -> rrb.Container | None:
         present = [n for n in names if n in run.trajectories]

@@ -20,9 +20,9 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from robotmaze import esn
-from robotmaze.dataset import Dataset, file_sha256
 from robotmaze.errors import UsageError
+from robotmaze.learning.dataset import Dataset, file_sha256
+from robotmaze.reservoir import esn
 
 
 def train(

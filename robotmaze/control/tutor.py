@@ -14,8 +14,8 @@ import collections
 
 import numpy as np
 
-from robotmaze import drive
-from robotmaze.robot import RobotParams
+from robotmaze.control import drive
+from robotmaze.world.robot import RobotParams
 
 WEIGHTS = np.array([-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0])
 GAIN_RAD = 0.015  # Heading change per unit of dv [rad].
@@ -35,7 +35,6 @@ class BraitenbergTutor:
         control_timestep: float,
         *,
         heading_noise_rad: float = 0.0,
-        noise_correlation_steps: float = 0.0,
         random: np.random.Generator | None = None,
     ) -> None:
         """Creates the tutor.
@@ -47,37 +46,29 @@ class BraitenbergTutor:
             sent every step, not to `heading_command` (the clean training target); it
             makes every loop differ when generating data, as the paper's position noise
             does. 0 for none.
-          noise_correlation_steps: correlation time of that noise [control steps]: 0 for
-            white noise, else an Ornstein-Uhlenbeck offset (same std) that drifts the
-            robot sideways for a while before the tutor's steering brings it back, as the
-            paper's random-walk position noise does.
           random: source of that noise.
         """
         self.robot = robot
         self.control_timestep = control_timestep
         self.heading_noise_rad = heading_noise_rad
-        self.noise_memory = (
-            float(np.exp(-1.0 / noise_correlation_steps)) if noise_correlation_steps > 0 else 0.0
-        )
         self.random = random if random is not None else np.random.default_rng(0)
         self.heading_command = 0.0
-        self.noise = 0.0
 
     def reset(self, observation: collections.OrderedDict) -> None:
         """Starts from the robot's current heading."""
         self.heading_command = float(observation["pose"][2])
-        self.noise = 0.0
 
     def __call__(self, observation: collections.OrderedDict) -> np.ndarray:
         dv = float(WEIGHTS @ observation["tutor_ranges"])
         if abs(dv) > DEAD_ZONE:
             self.heading_command += GAIN_RAD * dv
-        if self.heading_noise_rad:
-            # AR(1) with stationary std heading_noise_rad (white when noise_memory is 0).
-            innovation = np.sqrt(1.0 - self.noise_memory**2) * self.heading_noise_rad
-            self.noise = self.noise_memory * self.noise + innovation * self.random.standard_normal()
+        noise = (
+            self.heading_noise_rad * self.random.standard_normal()
+            if self.heading_noise_rad
+            else 0.0
+        )
         return drive.wheel_speeds(
-            self.heading_command + self.noise,
+            self.heading_command + noise,
             float(observation["pose"][2]),
             self.robot,
             self.control_timestep,

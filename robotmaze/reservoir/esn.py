@@ -50,9 +50,9 @@ from reservoirpy.nodes import Reservoir, Ridge
 from reservoirpy.utils.random import rand_generator
 from scipy import sparse
 
-from robotmaze import targets
 from robotmaze.errors import UsageError, first_line
 from robotmaze.files import atomic_path
+from robotmaze.reservoir import targets
 
 N_SENSORS = 8  # Rangefinder inputs; any further input columns are cues.
 NOISE_PLACEMENTS = ("post_leak", "pre_activation")
@@ -105,7 +105,7 @@ class EsnConfig:
       train_steps: training block length [steps]; the reference trains on the first block
         and tests on the rest.
       input_to_readout: the readout sees [u; x] (the paper's equation) rather than x alone.
-      target: what the readout outputs (`robotmaze.targets`): "heading", the unwrapped
+      target: what the readout outputs (`robotmaze.reservoir.targets`): "heading", the unwrapped
         heading (the paper's), or "heading_vector", its (cos, sin), which has no winding.
     """
 
@@ -231,8 +231,12 @@ def _check_keys(data: Mapping[str, Any], source: str) -> None:
 
 
 def _read_preset(name: str) -> EsnConfig:
-    """The preset shipped as `robotmaze/presets/esn_<name>.toml`."""
-    text = resources.files("robotmaze").joinpath("presets", f"esn_{name}.toml").read_text()
+    """The preset shipped as `robotmaze/reservoir/presets/esn_<name>.toml`."""
+    text = (
+        resources.files("robotmaze")
+        .joinpath("reservoir", "presets", f"esn_{name}.toml")
+        .read_text()
+    )
     return EsnConfig.from_dict(tomllib.loads(text), source=f"preset {name!r}")
 
 

@@ -48,12 +48,13 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
-from robotmaze import recording, rollout
+from robotmaze.control import rollout
 from robotmaze.errors import UsageError
-from robotmaze.esn import Esn
 from robotmaze.files import atomic_path, write_json
-from robotmaze.maze import MazeLayout
-from robotmaze.trajectory import Trajectory
+from robotmaze.recording import rollout_log as recording
+from robotmaze.reservoir.esn import Esn
+from robotmaze.world.maze import MazeLayout
+from robotmaze.world.trajectory import Trajectory
 
 # Constants.
 
@@ -118,8 +119,8 @@ def collect(
       UsageError: if the model is not trained or no start pose is known.
     """
     import robotmaze
-    from robotmaze.esn_policy import EsnPolicy
-    from robotmaze.task import CONTROL_TIMESTEP_S
+    from robotmaze.control.esn_policy import EsnPolicy
+    from robotmaze.world.task import CONTROL_TIMESTEP_S
 
     if not model.is_fitted:
         raise UsageError("analysis needs a trained ESN (robotmaze train)")

@@ -19,9 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze import esn, rollout
-from robotmaze.dataset import Dataset
-from robotmaze.trajectory import Trajectory
+from robotmaze.control import rollout
+from robotmaze.learning.dataset import Dataset
+from robotmaze.reservoir import esn
+from robotmaze.world.trajectory import Trajectory
 
 
 @dataclasses.dataclass
@@ -53,8 +54,8 @@ def drive(
     `requested` and `sequence_accuracy` score every ESN against them.
     """
     import robotmaze
-    from robotmaze.esn_policy import EsnPolicy
-    from robotmaze.task import CONTROL_TIMESTEP_S
+    from robotmaze.control.esn_policy import EsnPolicy
+    from robotmaze.world.task import CONTROL_TIMESTEP_S
 
     env = robotmaze.load(
         robot, seed=seed, time_limit=float("inf"), start=tuple(start),
@@ -96,7 +97,7 @@ def train_and_drive(
 ) -> tuple[esn.Esn, list[float], RunResult]:
     """`run_seed`, also returning the ESN, put back where its closed loop started (state
     and noise), and that start pose, so that it can drive again (e.g. other requests)."""
-    from robotmaze.training import train
+    from robotmaze.learning.training import train
 
     started = time.perf_counter()
     model, result = train(data, config, seed)
@@ -218,7 +219,7 @@ def write_recording(
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from robotmaze import recording
+    from robotmaze.recording import rollout_log as recording
 
     train_steps = results["config"]["train_steps"]
     views = [
