@@ -8,6 +8,7 @@ in place during the rollout and logged in columns afterwards, never per step.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -107,3 +108,38 @@ class Trajectory:
             events=[e for e in self.events if e.step < steps],
             series={k: v[:steps] for k, v in self.series.items()},
         )
+
+
+@dataclasses.dataclass(frozen=True)
+class DecisionLabels:
+    """What each step of a run leads to, from its decision events (`decision_labels`).
+
+    Attributes:
+      next_decision: (T,) letter of the first decision strictly after the step, "" after
+        the last one.
+      loop: (T,) letter of the last decision at or before the step, "" before the first.
+      loop_index: (T,) number of decisions at or before the step (0 before the first).
+    """
+
+    next_decision: np.ndarray
+    loop: np.ndarray
+    loop_index: np.ndarray
+
+
+def decision_labels(events: Iterable[Event], steps: int) -> DecisionLabels:
+    """Labels `steps` steps from the "decision" events among `events` (in step order).
+
+    One definition for the tutor datasets' `loop`/`next_decision` columns and the reservoir
+    analysis' labels. A stem pass happens just before the decision it leads to, so all the
+    steps of one pass share one `loop_index`.
+    """
+    next_decision = np.full(steps, "", dtype="<U1")
+    loop = np.full(steps, "", dtype="<U1")
+    loop_index = np.zeros(steps, dtype=np.int64)
+    previous = 0
+    for k, event in enumerate(e for e in events if e.kind == "decision"):
+        next_decision[previous : event.step] = event.label
+        loop[event.step :] = event.label
+        loop_index[event.step :] = k + 1
+        previous = event.step
+    return DecisionLabels(next_decision, loop, loop_index)
