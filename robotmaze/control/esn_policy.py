@@ -11,13 +11,17 @@ the reservoir state carried over.
 from __future__ import annotations
 
 import collections
+import os
+from collections.abc import Sequence
 
 import numpy as np
+from dm_control.rl import control
 
 from robotmaze.control import drive
 from robotmaze.reservoir.esn import Esn
 from robotmaze.world.geometry import wrap_angle
 from robotmaze.world.robot import RobotParams
+from robotmaze.world.task import load
 
 
 class EsnPolicy:
@@ -58,3 +62,45 @@ class EsnPolicy:
         return drive.wheel_speeds(
             self.heading_command, float(observation["pose"][2]), self.robot, self.control_timestep
         )
+
+
+def esn_closed_loop(
+    model: Esn,
+    robot: str | os.PathLike | None = None,
+    *,
+    start: Sequence[float] | None = None,
+    seed: int = 0,
+    sequence: str = "RL",
+    perturb: str | None = None,
+) -> tuple[control.Environment, EsnPolicy]:
+    """The environment a trained ESN drives alone in, and the ESN as its policy.
+
+    No tutor walls and no time limit; cues on if the ESN takes them (the next letter of
+    `sequence` lit in the stem band). The robot starts at `start` (x, y, heading), by default
+    where the model's training ended (`closed_loop_start` in its file), so a loaded model
+    continues with the reservoir state it was saved with.
+    """
+    if start is None:
+        start = model.metadata.get("extra", {}).get("closed_loop_start")
+    env = load(
+        robot,
+        seed=seed,
+        time_limit=float("inf"),
+        cues=model.config.cued,
+        sequence=sequence,
+        start=tuple(start) if start is not None else None,
+        perturb=perturb,
+    )
+    return env, EsnPolicy(model, env.task.robot, env.control_timestep())
+
+
+def load_esn_policy(
+    path: str | os.PathLike,
+    robot: str | os.PathLike | None = None,
+    *,
+    seed: int = 0,
+    sequence: str = "RL",
+    perturb: str | None = None,
+) -> tuple[control.Environment, EsnPolicy]:
+    """`esn_closed_loop` for a model file written by `robotmaze train` (`Esn.load`)."""
+    return esn_closed_loop(Esn.load(path), robot, seed=seed, sequence=sequence, perturb=perturb)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import collections
 
 import numpy as np
+from dm_control.rl import control
 
 from robotmaze.control import drive
 from robotmaze.world.robot import RobotParams
@@ -53,6 +54,18 @@ class BraitenbergTutor:
         self.heading_noise_rad = heading_noise_rad
         self.random = random if random is not None else np.random.default_rng(0)
         self.heading_command = 0.0
+
+    @classmethod
+    def for_env(
+        cls, env: control.Environment, *, heading_noise_rad: float = 0.0, seed: int = 0
+    ) -> BraitenbergTutor:
+        """The tutor of `env`'s robot at its control timestep, its noise drawn from `seed`."""
+        return cls(
+            env.task.robot,
+            env.control_timestep(),
+            heading_noise_rad=heading_noise_rad,
+            random=np.random.default_rng(seed),
+        )
 
     def reset(self, observation: collections.OrderedDict) -> None:
         """Starts from the robot's current heading."""
