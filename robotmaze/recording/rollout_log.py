@@ -15,25 +15,28 @@ Entity paths (all under `prefix` when one is given):
   `pose/y`, `cues`, `series/<name>`;
 - `events/stem_passes`, `events/decisions`, `events/collisions` (text log entries, plus
   markers on the plots for stem passes and decisions);
-- `description` (static markdown).
+- `description` (static markdown);
+- `scene/...`: the 3D MuJoCo scene when the bodies' poses are given (see `scene3d`).
+
+`recording_file` (from `streams`) opens the file and the live sinks.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
-import uuid
-from collections.abc import Iterator
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from robotmaze.files import atomic_path
+from robotmaze.recording import scene3d
+from robotmaze.recording.scene3d import BodyPoses
+from robotmaze.recording.streams import Live, recording_file
 from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
 from robotmaze.world.trajectory import NUM_SENSORS, Trajectory
 
 TIMELINE = "step"
+SCENE = "scene"  # entity path (below the prefix) of the 3D scene
 ROBOT_RADIUS_M = 0.1
 HEADING_ARROW_LENGTH_M = 0.15
 WALL_LINE_RADIUS_M = 0.01
@@ -81,11 +84,15 @@ def _bp(prefix: str, path: str) -> str:
 
 
 def rollout_view(
-    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), name: str | None = None
+    prefix: str = "",
+    *,
+    maze_size: tuple[float, float] = (3.0, 5.0),
+    name: str | None = None,
+    scene: bool = False,
 ) -> rrb.Container:
-    """The layout of one rollout: the map (`map_view`) on the left, the time series on
-    the right."""
-    maze = map_view(prefix, maze_size=maze_size)
+    """The layout of one rollout: the map (`map_view`, with the 3D scene beside it when
+    `scene`) on the left, the time series on the right."""
+    maze = maps(prefix, maze_size=maze_size, scene=scene)
     plots = rrb.Vertical(
         rrb.TimeSeriesView(name="sensors", origin=_bp(prefix, "sensors")),
         rrb.TimeSeriesView(name="wheel commands [rad/s]", origin=_bp(prefix, "commands/wheels")),
@@ -132,14 +139,34 @@ def map_view(
     )
 
 
+def maps(
+    prefix: str = "",
+    *,
+    maze_size: tuple[float, float] = (3.0, 5.0),
+    name: str = "maze",
+    scene: bool = False,
+) -> rrb.View | rrb.Container:
+    """The 2D map, and with `scene` the 3D scene (`scene3d.scene_view`) beside it."""
+    flat = map_view(prefix, maze_size=maze_size, name=name)
+    if not scene:
+        return flat
+    return rrb.Horizontal(
+        flat, scene3d.scene_view(_bp(prefix, SCENE), maze_size=maze_size, name=f"3D {name}")
+    )
+
+
 def sequence_view(
-    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), name: str | None = None
+    prefix: str = "",
+    *,
+    maze_size: tuple[float, float] = (3.0, 5.0),
+    name: str | None = None,
+    scene: bool = False,
 ) -> rrb.Container:
-    """One rollout against a requested sequence: the map (cue band lit while a cue is on),
-    x and y over time (the paper's figure 7), and the requested letter against the
-    decisions taken (+1 L, -1 R) with the cues."""
+    """One rollout against a requested sequence: the map (cue band lit while a cue is on;
+    the 3D scene beside it when `scene`), x and y over time (the paper's figure 7), and the
+    requested letter against the decisions taken (+1 L, -1 R) with the cues."""
     return rrb.Vertical(
-        map_view(prefix, maze_size=maze_size, name=f"maze: {name or prefix}"),
+        maps(prefix, maze_size=maze_size, name=f"maze: {name or prefix}", scene=scene),
         rrb.TimeSeriesView(
             name="x and y [m]",
             origin=_bp(prefix, ""),
@@ -171,10 +198,10 @@ def blueprint(*views: rrb.Container | rrb.View) -> rrb.Blueprint:
 
 
 def rollout_blueprint(
-    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0)
+    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), scene: bool = False
 ) -> rrb.Blueprint:
     """The default blueprint of a one-rollout recording (see `rollout_view`)."""
-    return blueprint(rollout_view(prefix, maze_size=maze_size))
+    return blueprint(rollout_view(prefix, maze_size=maze_size, scene=scene))
 
 
 def _log_static(
@@ -264,12 +291,6 @@ def _log_static(
         rec.log(_join(prefix, path), style, static=True, strict=True)
 
 
-def _ray_colors(ranges: np.ndarray) -> np.ndarray:
-    """(N,) sensor values in [0, 1] -> (N, 3) uint8 colours, near = red, far = green."""
-    v = np.clip(ranges, 0.0, 1.0)
-    return (np.stack([1.0 - v, v, np.zeros_like(v)], axis=-1) * 255).astype(np.uint8)
-
-
 def _log_events(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> None:
     """Stem passes, decisions and collision onsets as text, plot markers and map labels."""
     stem = [e.step for e in trajectory.events if e.kind == "stem_pass"]
@@ -336,15 +357,23 @@ def log_rollout(
     *,
     prefix: str = "",
     description: str = "",
+    scene: BodyPoses | None = None,
+    collision_geoms: bool = False,
 ) -> None:
     """Logs one rollout into `rec`, every entity under `prefix` (e.g. "runs/best").
 
     Several rollouts can share one recording under different prefixes; each gets its own map
-    and plots. `description` (markdown) defaults to a one-line summary. The blueprint is not
-    sent here (see `rollout_blueprint`).
+    and plots. `description` (markdown) defaults to a one-line summary. With `scene` (the
+    bodies' poses, `scene3d.BodyRecorder`) the 3D scene is logged under `scene`, collision
+    geoms included if `collision_geoms`. The blueprint is not sent here (see
+    `rollout_blueprint`).
     """
     steps = trajectory.steps
     _log_static(rec, layout, trajectory, prefix, description)
+    if scene is not None:
+        scene3d.log_scene(
+            rec, layout, trajectory, scene, root=_join(prefix, SCENE), collision=collision_geoms
+        )
     time = [rr.TimeColumn(TIMELINE, sequence=np.arange(steps))]
 
     xy = trajectory.pose[:, :2]
@@ -364,7 +393,7 @@ def log_rollout(
         _join(prefix, "maze/robot/rays"),
         time,
         rr.LineStrips2D.columns(
-            strips=rays.reshape(-1, 2, 2), colors=_ray_colors(trajectory.ranges.reshape(-1))
+            strips=rays.reshape(-1, 2, 2), colors=scene3d.ray_colors(trajectory.ranges.reshape(-1))
         ).partition(np.full(steps, NUM_SENSORS)),
         strict=True,
     )
@@ -429,35 +458,8 @@ def _log_cue_band(
     )
 
 
-@contextlib.contextmanager
-def recording_file(
-    path: str | os.PathLike,
-    default_blueprint: rrb.Blueprint,
-    *,
-    application_id: str = "robotmaze",
-    recording_name: str = "rollout",
-    recording_id: str | None = None,
-) -> Iterator[rr.RecordingStream]:
-    """A dedicated recording stream saved to `path` when the block ends without error.
-
-    The global stream is left alone. The data goes to a temporary file next to `path`,
-    which replaces `path` only once complete (the file sink's footer written), so an
-    interrupted run never leaves a truncated recording behind. `recording_id` defaults to
-    a fresh UUID.
-    """
-    rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4())
-    with atomic_path(path, ".rrd") as tmp:
-        try:
-            rec.save(tmp, default_blueprint=default_blueprint)
-            rec.send_recording_name(recording_name)
-            yield rec
-            rec.flush()
-        finally:
-            rec.disconnect()  # Closes the file sink, which writes the footer.
-
-
 def write_rollout(
-    path: str | os.PathLike,
+    path: str | os.PathLike | None,
     layout: MazeLayout,
     trajectory: Trajectory,
     *,
@@ -466,13 +468,18 @@ def write_rollout(
     description: str = "",
     prefix: str = "",
     recording_id: str | None = None,
+    scene: BodyPoses | None = None,
+    live: Live | None = None,
 ) -> None:
-    """Writes one rollout, with its default blueprint, to the `.rrd` file at `path`."""
+    """Writes one rollout, with its default blueprint, to the `.rrd` file at `path` (None:
+    live only), with the 3D scene when `scene` is given, streamed live as `live` asks
+    (`streams.recording_file`)."""
     with recording_file(
         path,
-        rollout_blueprint(prefix, maze_size=layout.size),
+        rollout_blueprint(prefix, maze_size=layout.size, scene=scene is not None),
         application_id=application_id,
         recording_name=recording_name,
         recording_id=recording_id,
+        live=live,
     ) as rec:
-        log_rollout(rec, layout, trajectory, prefix=prefix, description=description)
+        log_rollout(rec, layout, trajectory, prefix=prefix, description=description, scene=scene)

@@ -1,0 +1,426 @@
+"""The 3D MuJoCo scene of a rollout in Rerun: the compiled model's geoms and its bodies' poses.
+
+Everything is read from the compiled `MjModel`, so any robot file that follows the contract
+is drawn without robot-specific code. The world is right-handed with +z up, in metres.
+
+During the rollout `BodyRecorder` (an observer for `rollout.run`) copies the world pose of
+every moving body at each control step (about a microsecond a step); `log_scene` then logs
+
+- static, once: the geoms of static bodies (floor, maze walls) at their world pose under
+  `static/<body>/<geom>`; the geoms of each moving body at their pose in the body frame
+  under `bodies/<body>/<geom>` (box, sphere, capsule, ellipsoid, cylinder, mesh and plane
+  geoms in their model colour; collision-only geoms, group 3, and invisible ones, alpha 0,
+  left out unless asked for); small axes on jointed bodies so that a turning wheel shows;
+  the cue band's outline (`cue_band`); the whole trail (`trail`);
+- per step, in columns (`send_columns`): each moving body's world pose as a `Transform3D`
+  at `bodies/<body>`; the rangefinder rays from their sites (`rays`, coloured by range as
+  on the 2D map); the tutor walls while they are on (`tutor_walls/<name>`); the cue band
+  lit in the requested loop's colour (`cue`).
+
+Entity paths are relative to the given root (`log_scene(..., root=...)`). Body names are
+escaped (an attached robot's names hold a '/': `bodies/heavy\\/chassis`); geom names lose
+their body's namespace (`bodies/heavy\\/chassis/nose`); unnamed geoms are `geom_<id>`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
+from robotmaze.world.trajectory import Trajectory
+
+TIMELINE = "step"
+SOLID = rr.components.FillMode.Solid
+COLLISION_GROUP = 3  # MuJoCo convention: geoms only for contacts, not for looks.
+DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)  # MuJoCo's; a material's rgba then applies.
+PLANE_THICKNESS_M = 0.002  # planes are drawn as thin boxes below their surface
+INFINITE_PLANE_HALF_SIZE_M = 5.0  # for a plane of size 0 (infinite in MuJoCo)
+BODY_AXES_LENGTH_M = 0.04  # on jointed bodies: makes a wheel's rotation visible
+RAY_LINE_RADIUS_M = 0.003
+TRAIL_LINE_RADIUS_M = 0.008
+TRAIL_HEIGHT_M = 0.003  # just above the floor
+TRAIL_COLOR = (90, 90, 200, 160)
+CUE_HEIGHT_M = 0.002
+CUE_OUTLINE_COLOR = (200, 170, 0)
+CUE_LINE_RADIUS_M = 0.01
+CUE_ALPHA = 140
+TUTOR_WALL_COLOR = (200, 0, 200, 110)
+LOOP_COLORS = {"L": (30, 110, 255), "R": (255, 140, 0)}  # as on the 2D map
+EYE_HEIGHT_M = 4.5  # default camera: above the maze's south side, looking at its centre
+EYE_BACK_M = 2.5
+
+
+def ray_colors(ranges: np.ndarray) -> np.ndarray:
+    """(N,) sensor values in [0, 1] -> (N, 3) uint8 colours, near = red, far = green."""
+    v = np.clip(ranges, 0.0, 1.0)
+    return (np.stack([1.0 - v, v, np.zeros_like(v)], axis=-1) * 255).astype(np.uint8)
+
+
+def xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
+    """MuJoCo quaternions (..., 4) w, x, y, z -> Rerun's x, y, z, w."""
+    return np.asarray(quat_wxyz)[..., [1, 2, 3, 0]]
+
+
+def rangefinder_sites(model: mujoco.MjModel) -> np.ndarray:
+    """Site ids of the rangefinders, in sensor order (the order of `Trajectory.ranges`)."""
+    sensors = np.flatnonzero(model.sensor_type == mujoco.mjtSensor.mjSENS_RANGEFINDER)
+    return model.sensor_objid[sensors]
+
+
+def moving_bodies(model: mujoco.MjModel) -> np.ndarray:
+    """Ids of the bodies that move (not welded to the world) and carry a geom or a
+    rangefinder site."""
+    carries = model.body_geomnum > 0
+    carries[model.site_bodyid[rangefinder_sites(model)]] = True
+    bodies = np.arange(1, model.nbody)
+    return bodies[(model.body_weldid[bodies] != 0) & carries[bodies]]
+
+
+@dataclasses.dataclass(frozen=True)
+class BodyPoses:
+    """World poses of the moving bodies at each control step of a rollout.
+
+    Attributes:
+      model: the compiled model the rollout ran (perturbations included).
+      bodies: (B,) body ids (`moving_bodies`).
+      xpos: (T, B, 3) body origins in the world [m] (`MjData.xpos`).
+      xquat: (T, B, 4) body orientations, MuJoCo order w, x, y, z (`MjData.xquat`).
+    """
+
+    model: mujoco.MjModel
+    bodies: np.ndarray
+    xpos: np.ndarray
+    xquat: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return int(self.xpos.shape[0])
+
+
+class BodyRecorder:
+    """`rollout.run` observer: copies the moving bodies' poses at every step.
+
+    `rollout.run` calls it before the physics step, so row t holds the state the policy
+    saw at step t, like the trajectory's row t.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, steps: int) -> None:
+        self.model = model
+        self.bodies = moving_bodies(model)
+        self._xpos, self._xquat = data.xpos, data.xquat  # views onto MjData, valid while it lives
+        self.xpos = np.zeros((steps, len(self.bodies), 3))
+        self.xquat = np.zeros((steps, len(self.bodies), 4))
+        self.recorded = 0
+
+    @classmethod
+    def for_env(cls, env, steps: int) -> BodyRecorder:  # env: dm_control Environment
+        """A recorder of `steps` rows for the robotmaze environment `env` (`task.load`)."""
+        return cls(env.physics.model.ptr, env.physics.data.ptr, steps)
+
+    def __call__(self, t: int) -> None:
+        np.take(self._xpos, self.bodies, axis=0, out=self.xpos[t])
+        np.take(self._xquat, self.bodies, axis=0, out=self.xquat[t])
+        self.recorded = max(self.recorded, t + 1)
+
+    def poses(self) -> BodyPoses:
+        """The poses recorded so far."""
+        n = self.recorded
+        return BodyPoses(self.model, self.bodies, self.xpos[:n], self.xquat[:n])
+
+
+def _part(
+    model: mujoco.MjModel, kind: mujoco.mjtObj, index: int, fallback: str, strip: str = ""
+) -> str:
+    """An object's name as one entity path part, without the prefix `strip`."""
+    name = mujoco.mj_id2name(model, kind, index)
+    name = name.removeprefix(strip) if name and name != strip else name
+    return rr.escape_entity_path_part(name) if name else f"{fallback}_{index}"
+
+
+def _namespace(model: mujoco.MjModel, body: int) -> str:
+    """The attachment namespace of a body ('heavy/' for 'heavy/chassis'), '' if none."""
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or ""
+    return name[: name.rfind("/") + 1]
+
+
+def body_path(model: mujoco.MjModel, body: int) -> str:
+    """Entity path (below the scene root) of a moving body's pose."""
+    return "bodies/" + _part(model, mujoco.mjtObj.mjOBJ_BODY, body, "body")
+
+
+def geom_rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
+    """The geom's colour as MuJoCo draws it: its rgba, or its material's if left default."""
+    rgba = model.geom_rgba[g]
+    mat = model.geom_matid[g]
+    if mat >= 0 and np.allclose(rgba, DEFAULT_GEOM_RGBA):
+        rgba = model.mat_rgba[mat]
+    return np.asarray(rgba, np.float64)
+
+
+def drawn_geoms(model: mujoco.MjModel, body: int, *, collision: bool = False) -> list[int]:
+    """The geoms of `body` that the scene draws (see the module docstring)."""
+    start, count = model.body_geomadr[body], model.body_geomnum[body]
+    return [
+        g
+        for g in range(start, start + count)
+        if geom_rgba(model, g)[3] > 0 and (collision or model.geom_group[g] != COLLISION_GROUP)
+    ]
+
+
+def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals of a triangle mesh, so that Rerun shades it smoothly."""
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    face_normals = np.cross(b - a, c - a)
+    normals = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(normals, faces[:, k], face_normals)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return normals / np.where(length > 0, length, 1.0)
+
+
+def geom_shape(model: mujoco.MjModel, g: int) -> rr.AsComponents | None:
+    """The geom as a Rerun archetype in the geom's own frame (None for hfield, sdf)."""
+    kind, size = mujoco.mjtGeom(model.geom_type[g]), model.geom_size[g]
+    color = np.round(geom_rgba(model, g) * 255).astype(np.uint8)
+    solid = SOLID
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=size, colors=color, fill_mode=solid)
+    if kind == mujoco.mjtGeom.mjGEOM_PLANE:
+        half = [s if s > 0 else INFINITE_PLANE_HALF_SIZE_M for s in size[:2]]
+        return rr.Boxes3D(
+            half_sizes=[*half, PLANE_THICKNESS_M / 2],
+            centers=[0.0, 0.0, -PLANE_THICKNESS_M / 2],
+            colors=color,
+            fill_mode=solid,
+        )
+    if kind in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_ELLIPSOID):
+        half = [size[0]] * 3 if kind == mujoco.mjtGeom.mjGEOM_SPHERE else size
+        return rr.Ellipsoids3D(half_sizes=half, colors=color, fill_mode=solid)
+    if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:  # MuJoCo: radius, half-length; centred on z
+        return rr.Cylinders3D(lengths=2 * size[1], radii=size[0], colors=color, fill_mode=solid)
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:  # Rerun's capsule starts at the origin
+        return rr.Capsules3D(
+            lengths=2 * size[1], radii=size[0], translations=[0.0, 0.0, -size[1]], colors=color
+        )
+    if kind == mujoco.mjtGeom.mjGEOM_MESH:
+        mesh = model.geom_dataid[g]
+        v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+        vertices = model.mesh_vert[v0 : v0 + nv].astype(np.float64)
+        faces = model.mesh_face[f0 : f0 + nf]
+        return rr.Mesh3D(
+            vertex_positions=vertices,
+            triangle_indices=faces,
+            vertex_normals=_vertex_normals(vertices, faces),
+            albedo_factor=color,
+        )
+    return None
+
+
+def _log_geom(
+    rec: rr.RecordingStream, path: str, shape: rr.AsComponents, pos: np.ndarray, quat: np.ndarray
+) -> None:
+    rec.log(path, rr.Transform3D(translation=pos, quaternion=xyzw(quat)), static=True, strict=True)
+    rec.log(path, shape, static=True, strict=True)
+
+
+def log_model(
+    rec: rr.RecordingStream, model: mujoco.MjModel, *, root: str = "scene", collision: bool = False
+) -> dict[int, str]:
+    """Logs the static geometry of `model` under `root` (see the module docstring).
+
+    Returns:
+      Geom id -> entity path of every geom logged.
+    """
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)  # the world poses of static bodies (any qpos will do)
+    rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True, strict=True)
+    moving = set(moving_bodies(model).tolist())
+    logged: dict[int, str] = {}
+    for body in range(model.nbody):
+        is_moving = body in moving
+        if not is_moving and model.body_weldid[body] != 0:
+            continue  # a moving body without geoms
+        if is_moving:
+            base = f"{root}/{body_path(model, body)}"
+            if model.body_jntnum[body] > 0:
+                rec.log(base, rr.TransformAxes3D(BODY_AXES_LENGTH_M), static=True, strict=True)
+        else:
+            base = f"{root}/static/" + _part(model, mujoco.mjtObj.mjOBJ_BODY, body, "body")
+        for g in drawn_geoms(model, body, collision=collision):
+            shape = geom_shape(model, g)
+            if shape is None:
+                continue
+            part = _part(model, mujoco.mjtObj.mjOBJ_GEOM, g, "geom", _namespace(model, body))
+            path = f"{base}/{part}"
+            if is_moving:
+                _log_geom(rec, path, shape, model.geom_pos[g], model.geom_quat[g])
+            else:
+                quat = np.zeros(4)
+                mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
+                _log_geom(rec, path, shape, data.geom_xpos[g], quat)
+            logged[g] = path
+    return logged
+
+
+def _rotate(quat_wxyz: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """Rotates `vectors` (..., 3) by unit quaternions (..., 4) w, x, y, z (broadcasting)."""
+    w, u = quat_wxyz[..., :1], quat_wxyz[..., 1:]
+    t = 2.0 * np.cross(u, vectors)
+    return vectors + w * t + np.cross(u, t)
+
+
+def rays(poses: BodyPoses, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World origins and ends (T, 8, 3) of the rangefinder rays; `ranges` (T, 8) in [0, 1]
+    of each sensor's cutoff, as the trajectory holds them."""
+    model = poses.model
+    sites = rangefinder_sites(model)
+    column = {int(b): i for i, b in enumerate(poses.bodies)}
+    k = np.array([column[int(b)] for b in model.site_bodyid[sites]])
+    pos, quat = poses.xpos[:, k], poses.xquat[:, k]  # (T, 8, ...) pose of each site's body
+    site_dirs = np.zeros((len(sites), 3))
+    for i, s in enumerate(sites):  # rangefinders look along their site's +z axis
+        site_dirs[i] = _rotate(model.site_quat[s], np.array([0.0, 0.0, 1.0]))
+    origins = pos + _rotate(quat, model.site_pos[sites])
+    directions = _rotate(quat, site_dirs)
+    cutoffs = model.sensor_cutoff[model.sensor_type == mujoco.mjtSensor.mjSENS_RANGEFINDER]
+    return origins, origins + directions * (ranges * cutoffs)[..., None]
+
+
+def _changes(values: np.ndarray) -> np.ndarray:
+    """Steps at which an integer series changes, the first step included when non-zero."""
+    return np.flatnonzero(np.diff(values, prepend=0))
+
+
+def log_scene(
+    rec: rr.RecordingStream,
+    layout: MazeLayout,
+    trajectory: Trajectory,
+    poses: BodyPoses,
+    *,
+    root: str = "scene",
+    collision: bool = False,
+) -> None:
+    """Logs the 3D scene of one rollout under `root`: the model (`log_model`), then the
+    bodies' poses, rays, tutor walls, cue and trail over the `step` timeline.
+
+    Raises:
+      ValueError: when the poses and the trajectory differ in length.
+    """
+    if poses.steps != trajectory.steps:
+        raise ValueError(f"{poses.steps} body poses for {trajectory.steps} trajectory steps")
+    model, steps = poses.model, trajectory.steps
+    log_model(rec, model, root=root, collision=collision)
+    time = [rr.TimeColumn(TIMELINE, sequence=np.arange(steps))]
+    for i, body in enumerate(poses.bodies):
+        rec.send_columns(
+            f"{root}/{body_path(model, body)}",
+            time,
+            rr.Transform3D.columns(
+                translation=poses.xpos[:, i], quaternion=xyzw(poses.xquat[:, i])
+            ),
+            strict=True,
+        )
+    origins, ends = rays(poses, trajectory.ranges)
+    rec.send_columns(
+        f"{root}/rays",
+        time,
+        rr.LineStrips3D.columns(
+            strips=np.stack([origins, ends], axis=2).reshape(-1, 2, 3),
+            colors=ray_colors(trajectory.ranges.reshape(-1)),
+            radii=np.full(origins.shape[0] * origins.shape[1], RAY_LINE_RADIUS_M),
+        ).partition(np.full(steps, origins.shape[1])),
+        strict=True,
+    )
+    trail = np.column_stack([trajectory.pose[:, :2], np.full(steps, TRAIL_HEIGHT_M)])
+    rec.log(
+        f"{root}/trail",
+        rr.LineStrips3D([trail], colors=TRAIL_COLOR, radii=TRAIL_LINE_RADIUS_M),
+        static=True,
+        strict=True,
+    )
+    _log_tutor_walls(rec, model, trajectory.tutor_walls, root)
+    _log_cue(rec, layout, trajectory.cues, root)
+
+
+def _log_tutor_walls(
+    rec: rr.RecordingStream, model: mujoco.MjModel, on: np.ndarray, root: str
+) -> None:
+    """Each tutor wall as its box from the model, only while it is switched on."""
+    for k, name in enumerate(TUTOR_WALLS[: on.shape[1]]):
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        changes = _changes(on[:, k].astype(np.int8))
+        if g < 0 or changes.size == 0:
+            continue
+        path = f"{root}/tutor_walls/{name}"
+        style = rr.Boxes3D.from_fields(colors=TUTOR_WALL_COLOR, fill_mode=SOLID)
+        rec.log(path, style, static=True, strict=True)
+        lengths = on[changes, k].astype(np.int64)
+        n = int(lengths.sum())
+        rec.send_columns(
+            path,
+            [rr.TimeColumn(TIMELINE, sequence=changes)],
+            rr.Boxes3D.columns(
+                half_sizes=np.tile(model.geom_size[g], (n, 1)),
+                centers=np.tile(model.geom_pos[g], (n, 1)),
+                quaternions=np.tile(xyzw(model.geom_quat[g]), (n, 1)),
+            ).partition(lengths),
+            strict=True,
+        )
+
+
+def _log_cue(rec: rr.RecordingStream, layout: MazeLayout, cues: np.ndarray, root: str) -> None:
+    """The cue band: its outline (static) and, while a cue is on, a fill in its loop's colour."""
+    xmin, ymin, xmax, ymax = layout.cue_band
+    outline = [[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax], [xmin, ymin]]
+    rec.log(
+        f"{root}/cue_band",
+        rr.LineStrips3D(
+            [np.column_stack([outline, np.full(5, CUE_HEIGHT_M)])],
+            colors=CUE_OUTLINE_COLOR,
+            radii=CUE_LINE_RADIUS_M,
+        ),
+        static=True,
+        strict=True,
+    )
+    lit = np.where(cues[:, 0] > 0, 1, np.where(cues[:, 1] > 0, 2, 0))  # 0 off, 1 R, 2 L
+    changes = _changes(lit)
+    if changes.size == 0:
+        return
+    lengths = (lit[changes] > 0).astype(np.int64)
+    on = changes[lengths > 0]
+    n = len(on)
+    rec.log(f"{root}/cue", rr.Boxes3D.from_fields(fill_mode=SOLID), static=True, strict=True)
+    rec.send_columns(
+        f"{root}/cue",
+        [rr.TimeColumn(TIMELINE, sequence=changes)],
+        rr.Boxes3D.columns(
+            centers=np.tile([(xmin + xmax) / 2, (ymin + ymax) / 2, CUE_HEIGHT_M / 2], (n, 1)),
+            half_sizes=np.tile([(xmax - xmin) / 2, (ymax - ymin) / 2, CUE_HEIGHT_M / 2], (n, 1)),
+            colors=[(*LOOP_COLORS["R" if lit[t] == 1 else "L"], CUE_ALPHA) for t in on],
+        ).partition(lengths),
+        strict=True,
+    )
+
+
+def scene_view(
+    root: str = "/scene", *, maze_size: tuple[float, float] = (3.0, 5.0), name: str = "3D"
+) -> rrb.Spatial3DView:
+    """A 3D view of the scene logged at `root` (an absolute entity path), looking at the
+    maze's centre from above its south side."""
+    width, height = maze_size
+    return rrb.Spatial3DView(
+        name=name,
+        origin=root,
+        contents="$origin/**",
+        eye_controls=rrb.EyeControls3D(
+            position=[width / 2, -EYE_BACK_M, EYE_HEIGHT_M],
+            look_target=[width / 2, height / 2, 0.0],
+            eye_up=[0.0, 0.0, 1.0],
+        ),
+    )
