@@ -1,4 +1,17 @@
-"""Errors the user can fix: the CLI reports them as one line with exit status 2."""
+"""Errors the user can fix, and the checks of plain numbers that raise them.
+
+The CLI reports a `UsageError` as one line with exit status 2. Inputs are checked once,
+where they are parsed, with bounds that say why; the checks of numbers shared by several
+commands (seeds, counts, noise levels) live here.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+# numpy's legacy RandomState (dm_control's task randomness) takes seeds in [0, 2**32).
+SEED_LIMIT = 2**32
 
 
 class UsageError(ValueError):
@@ -9,3 +22,54 @@ def first_line(error: BaseException) -> str:
     """The first line of an exception's message (its type name if it has none)."""
     text = str(error).strip()
     return text.splitlines()[0] if text else type(error).__name__
+
+
+def _as_int(value: object, name: str) -> int:
+    if isinstance(value, str):
+        try:
+            return int(value.strip())
+        except ValueError:
+            raise UsageError(f"{name} must be a whole number, got {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise UsageError(f"{name} must be a whole number, got {value!r}")
+    return int(value)
+
+
+def check_int(value: object, name: str, low: int, high: int, why: str = "") -> int:
+    """`value` (an integer or its text) as an int in [low, high].
+
+    Raises:
+      UsageError: "`name` must be ... in [low, high] (why), got value".
+    """
+    number = _as_int(value, name)
+    if not low <= number <= high:
+        reason = f" ({why})" if why else ""
+        raise UsageError(f"{name} must be a whole number in [{low}, {high}]{reason}, got {number}")
+    return number
+
+
+def check_seed(value: object, name: str = "seed") -> int:
+    """A seed (an integer or its text) in [0, 2**32), the range numpy's RandomState takes.
+
+    Raises:
+      UsageError: on anything else (negative, too large, not a whole number).
+    """
+    return check_int(value, name, 0, SEED_LIMIT - 1, "the range numpy's RandomState accepts")
+
+
+def check_nonnegative(value: object, name: str, unit: str = "") -> float:
+    """A finite number >= 0 (a noise std, say), from a number or its text.
+
+    Raises:
+      UsageError: on NaN, infinities, negative values or text that is not a number.
+    """
+    if isinstance(value, bool):
+        raise UsageError(f"{name} must be a number, got {value!r}")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise UsageError(f"{name} must be a number, got {value!r}") from None
+    suffix = f" {unit}" if unit else ""
+    if not math.isfinite(number) or number < 0:
+        raise UsageError(f"{name} must be a finite number >= 0{suffix}, got {value!r}")
+    return number

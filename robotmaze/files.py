@@ -1,45 +1,355 @@
-"""Writing files so that an interrupted run never leaves a corrupt file at the final path."""
+"""Writing files so that an interrupted or failed run never leaves a corrupt file behind.
+
+Three promises, kept here for every output of the package:
+
+- Outputs are checked before any work (`check_outputs`): a run that could not save its
+  results is refused in its first second, not after the simulation.
+- An output replaces only a regular file, and only once it is complete and verified
+  (`atomic_path`): the data goes to a temporary file beside the target, is checked
+  (`VERIFIERS`: a recording's footer, a zip's directory, the JSON text), gets the old
+  file's mode, and is renamed over the target. On any error, Ctrl-C or SIGTERM
+  (`handle_termination`) the temporary file is removed and the target left as it was.
+  Temporary files of a killed run (SIGKILL) carry its pid and are removed by the next
+  write of the same target.
+- Reports are valid JSON (`write_json`): NaN and infinities, which JSON cannot hold,
+  are written as null ("no number").
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
+import math
 import os
+import re
+import signal
+import stat
+import struct
 import tempfile
-from collections.abc import Iterator
+import zipfile
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from types import FrameType
 from typing import Any
+
+from robotmaze.errors import UsageError
+
+PathLike = str | os.PathLike
+
+# Errors the user can act on (free space, pick another place): reported as a UsageError.
+_USER_ERRNOS = {
+    errno.ENOSPC: "the disk is full",
+    errno.EDQUOT: "the disk quota is exceeded",
+    errno.EFBIG: "the file is larger than allowed (file-size limit)",
+    errno.EROFS: "the file system is read-only",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "operation not permitted",
+    errno.ENOTDIR: "a parent is not a directory",
+    errno.EISDIR: "it is a directory",
+    errno.ENAMETOOLONG: "the name is too long",
+}
+
+# The last 32 bytes of a complete Rerun 0.41 .rrd: manifest offset and size (u64 each),
+# its checksum (u32), the stream FourCC, the footer identifier and a u32 version.
+_RRD_FOURCC = b"RRF2"
+_RRD_FOOTER = struct.Struct("<QQI4s4sI")
+_RRD_MESSAGE_HEADER = struct.Struct("<QQ")  # kind (0 = End, whose payload is the manifest), len.
+_RRD_STREAM_HEADER_BYTES = 12
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (or SIGHUP) received: unwinds like Ctrl-C, so temporary files are removed."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"terminated by {signal.Signals(signum).name}")
+        self.signum = signum
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise Terminated(signum)
+
+
+def handle_termination() -> None:
+    """Makes SIGTERM and SIGHUP raise `Terminated` (a KeyboardInterrupt) in the main thread.
+
+    Python's default for them is to die at once, skipping every `finally`, so the
+    temporary file of a save in progress would stay. Call once, at program start.
+    """
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _raise_terminated)
+
+
+def _user_error(path: Path, error: OSError) -> UsageError:
+    why = _USER_ERRNOS.get(error.errno or 0, error.strerror or type(error).__name__)
+    return UsageError(f"cannot write {path}: {why}")
+
+
+def _refuse_non_regular(path: Path) -> None:
+    """Raises UsageError if `path` exists and is not a regular file (or is a symlink)."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as error:
+        raise _user_error(path, error) from None
+    if stat.S_ISLNK(mode):
+        raise UsageError(
+            f"output {path} is a symbolic link: give the path of the file itself "
+            "(only regular files are replaced)"
+        )
+    if stat.S_ISDIR(mode):
+        raise UsageError(f"output {path} is a directory: give a file path inside it")
+    if not stat.S_ISREG(mode):
+        raise UsageError(
+            f"output {path} is a special file (device, FIFO or socket): give a regular "
+            "file's path (only regular files are replaced)"
+        )
+
+
+def _nearest_existing(path: Path) -> Path:
+    """`path` or its closest existing ancestor (what a mkdir -p would start from)."""
+    for candidate in (path, *path.parents):
+        if os.path.lexists(candidate):
+            return candidate
+    return Path(path.anchor or ".")
+
+
+def _check_writable_parent(path: Path) -> None:
+    """Raises UsageError unless files can be created in `path`'s directory (made if needed)."""
+    parent = path.parent
+    existing = _nearest_existing(parent)
+    if not existing.is_dir():
+        raise UsageError(
+            f"cannot write {path}: {existing} is not a directory; give a path in a directory"
+        )
+    # A real probe (not os.access): it also catches read-only file systems, and root.
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".robotmaze-probe-", dir=existing)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as error:
+        where = "directory" if existing == parent else f"directory {existing} (to create {parent})"
+        reason = _USER_ERRNOS.get(error.errno or 0, error.strerror or "")
+        raise UsageError(
+            f"cannot write {path}: {reason} in {where}; choose a writable location"
+        ) from None
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_outputs(*outputs: PathLike | None, inputs: Iterable[PathLike | None] = ()) -> None:
+    """Checks, before any work, that every output can be written without harm.
+
+    Each output must not be a directory, a special file or a symlink; its directory must
+    exist or be creatable, and be writable; outputs must differ from each other and from
+    every input (symlinks resolved, hard links compared by inode). `None` entries are
+    skipped (optional outputs).
+
+    Raises:
+      UsageError: one line saying which path is wrong and what to do.
+    """
+    paths = [Path(p) for p in outputs if p is not None]
+    sources = [Path(p) for p in inputs if p is not None]
+    for index, path in enumerate(paths):
+        _refuse_non_regular(path)
+        _check_writable_parent(path)
+        for other in paths[:index]:
+            if _same_file(path, other):
+                raise UsageError(
+                    f"output {path} is also given as output {other}: one would overwrite "
+                    "the other; give each output its own path"
+                )
+        for source in sources:
+            if _same_file(path, source):
+                raise UsageError(
+                    f"output {path} is the input {source}: writing it would destroy the "
+                    "input; give another output path"
+                )
+
+
+_TEMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.tmp")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # Alive, someone else's.
+        return True
+    except OverflowError:
+        return False
+    return True
+
+
+def remove_stale_temporaries(path: PathLike) -> list[Path]:
+    """Removes the temporary files of `path` left by killed runs (whose pid is gone).
+
+    Returns:
+      The files removed.
+    """
+    final = Path(path)
+    removed = []
+    with contextlib.suppress(OSError):
+        for candidate in final.parent.glob(f".{glob_escape(final.name)}.*.tmp*"):
+            match = _TEMP_NAME.match(candidate.name)
+            if match and match["name"] == final.name and not _pid_alive(int(match["pid"])):
+                with contextlib.suppress(OSError):
+                    candidate.unlink()
+                    removed.append(candidate)
+    return removed
+
+
+def glob_escape(name: str) -> str:
+    """`name` with glob metacharacters escaped."""
+    return re.sub(r"([*?\[])", r"[\1]", name)
+
+
+def check_rrd(path: PathLike) -> None:
+    """Checks that a Rerun .rrd file is complete: its header, and its footer at the end.
+
+    A file cut short (a full disk, a killed writer) has no footer: Rerun then says
+    "Missing RRD footer" and refuses parts of it. This is the structural check of the
+    footer (what `rerun rrd verify --check-footers` starts with), without decoding the data.
+
+    Raises:
+      UsageError: naming what is missing.
+    """
+    path = Path(path)
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        head = f.read(4)
+        tail_bytes = _RRD_FOOTER.size + _RRD_MESSAGE_HEADER.size
+        f.seek(max(0, size - tail_bytes))
+        tail = f.read()
+    if head != _RRD_FOURCC:
+        raise UsageError(f"recording {path} is not a Rerun .rrd file (no RRF2 header)")
+    if size < _RRD_STREAM_HEADER_BYTES + tail_bytes:
+        raise UsageError(f"recording {path} is incomplete: {size} bytes, no footer")
+    offset, length, _crc, fourcc, ident, _version = _RRD_FOOTER.unpack(tail[-_RRD_FOOTER.size :])
+    if fourcc != _RRD_FOURCC or ident != b"FOOT" or offset + length + _RRD_FOOTER.size != size:
+        raise UsageError(f"recording {path} is incomplete: its RRD footer is missing")
+    with open(path, "rb") as f:
+        f.seek(offset - _RRD_MESSAGE_HEADER.size)
+        kind, declared = _RRD_MESSAGE_HEADER.unpack(f.read(_RRD_MESSAGE_HEADER.size))
+    if kind != 0 or declared != length:
+        raise UsageError(f"recording {path} is incomplete: its RRD footer is inconsistent")
+
+
+def check_zip(path: PathLike) -> None:
+    """Checks that a .npz file has a readable zip directory (it was written to the end)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            archive.infolist()
+    except (zipfile.BadZipFile, OSError) as error:
+        raise UsageError(f"{path} is not a complete .npz file: {error}") from None
+
+
+def check_json(path: PathLike) -> None:
+    """Checks that a file holds one valid JSON document (no NaN)."""
+    try:
+        json.loads(Path(path).read_text(), parse_constant=_refuse_constant)
+    except (ValueError, OSError) as error:
+        raise UsageError(f"{path} is not valid JSON: {error}") from None
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON")
+
+
+# Checks of a finished file by the target's suffix, run before it replaces anything.
+VERIFIERS: dict[str, Callable[[Path], None]] = {
+    ".rrd": check_rrd,
+    ".npz": check_zip,
+    ".json": check_json,
+}
+
+
+def _new_mode(final: Path) -> int:
+    """The existing file's permission bits, else a new file's (0o666 less the umask)."""
+    with contextlib.suppress(OSError):
+        return stat.S_IMODE(os.stat(final).st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
-    """Yields a temporary path beside `path`; renames it to `path` if the block succeeds.
+def atomic_path(
+    path: PathLike, suffix: str = "", verify: Callable[[Path], None] | None = None
+) -> Iterator[Path]:
+    """Yields a temporary path beside `path`; it replaces `path` if the block succeeds.
 
-    The parent directory is created if needed. On an exception the temporary file is
-    removed and `path` is left as it was.
+    Before the block: `path` must be absent or a regular file (not a directory, device,
+    FIFO or symlink), and its directory is created if needed. After it: the temporary
+    file is verified (`verify`, by default the `VERIFIERS` entry of `path`'s suffix), given
+    the old file's mode and renamed to `path`. On any exception, or interrupt, the
+    temporary file is removed and `path` is left as it was.
+
+    Raises:
+      UsageError: on a target that is not a regular file, a failed verification, or a
+        write the user can fix (full disk, read-only directory, permissions).
     """
     final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=suffix or ".tmp", dir=final.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; give it a normal file's mode.
+    _refuse_non_regular(final)
     try:
-        yield Path(tmp)
+        final.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise _user_error(final, error) from None
+    remove_stale_temporaries(final)
+    check = verify or VERIFIERS.get(final.suffix)
+    try:
+        fd, name = tempfile.mkstemp(
+            prefix=f".{final.name}.{os.getpid()}.", suffix=f".tmp{suffix}", dir=final.parent
+        )
+    except OSError as error:
+        raise _user_error(final, error) from None
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        os.chmod(tmp, _new_mode(final))  # mkstemp makes it private.
+        yield tmp
+        if check is not None:
+            check(tmp)
+        _refuse_non_regular(final)  # Again: the long work may have given time to change it.
         os.replace(tmp, final)
+    except OSError as error:
+        if error.errno in _USER_ERRNOS:
+            raise _user_error(final, error) from None
+        raise
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
 
 
-def write_text(path: str | os.PathLike, text: str) -> None:
+def write_text(path: PathLike, text: str) -> None:
     """Writes `text` (a markdown report, say), atomically."""
     with atomic_path(path, Path(path).suffix) as tmp:
         tmp.write_text(text)
 
 
-def write_json(path: str | os.PathLike, data: Any) -> None:
-    """Writes `data` as indented JSON, atomically."""
+def finite_or_none(data: Any) -> Any:
+    """`data` with every NaN or infinite float replaced by None (JSON's null), recursively
+    through dicts, lists and tuples."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {key: finite_or_none(value) for key, value in data.items()}
+    if isinstance(data, list | tuple):
+        return [finite_or_none(value) for value in data]
+    return data
+
+
+def write_json(path: PathLike, data: Any) -> None:
+    """Writes `data` as indented JSON, atomically; NaN and infinities become null."""
+    text = json.dumps(finite_or_none(data), indent=2, allow_nan=False) + "\n"
     with atomic_path(path, ".json") as tmp:
-        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        tmp.write_text(text)

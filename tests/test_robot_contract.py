@@ -74,7 +74,43 @@ BAD_ROBOTS = {
         REFERENCE.replace('childclass="reference">', 'childclass="reference">\n<freejoint/>'),
         "has a free joint",
     ),
-    "broken_xml": (REFERENCE[: len(REFERENCE) // 2], "does not compile as MJCF"),
+    "broken_xml": (REFERENCE[: len(REFERENCE) // 2], "is not well-formed XML"),
+    "nan_cutoff": (
+        REFERENCE.replace('cutoff="0.6"/>', 'cutoff="nan"/>', 1),
+        "cutoff='nan'> is not a finite number",
+    ),
+    "nan_mass": (
+        REFERENCE.replace('mass="1.0"', 'mass="nan"'),
+        "mass='nan'> is not a finite number",
+    ),
+    # PyMJCF (what the task attaches) cannot read <frame> or <replicate>: neither can the check.
+    "frame": (
+        REFERENCE.replace(
+            '<body name="chassis" childclass="reference">',
+            '<frame pos="0 0 0"><body name="chassis" childclass="reference">',
+        ).replace("</worldbody>", "</frame></worldbody>"),
+        "PyMJCF cannot read it",
+    ),
+    "replicate": (
+        REFERENCE.replace(
+            "</worldbody>",
+            '<replicate count="2" offset="1 0 0"><geom size="0.1"/></replicate></worldbody>',
+        ),
+        "PyMJCF cannot read it",
+    ),
+    "too_many_elements": (
+        REFERENCE.replace(
+            "</worldbody>",
+            '<geom size="0.01" pos="0 0 -1"/>' * (robot.MAX_ROBOT_ELEMENTS + 1) + "</worldbody>",
+        ),
+        "XML elements: too large a robot",
+    ),
+    "too_large": (
+        REFERENCE.replace(
+            "</mujoco>", "<!-- " + "x" * robot.MAX_ROBOT_FILE_BYTES + " --></mujoco>"
+        ),
+        "bytes, more than the",
+    ),
     "backwards_wheel": (
         REFERENCE.replace(
             '<joint name="left_wheel" type="hinge" axis="0 1 0"/>',

@@ -64,8 +64,14 @@ def test_wheel_gain_scales_the_controls():
         ("frction=0.5", "unknown perturbation 'frction'"),
         ("mass", "needs a number"),
         ("mass=heavy", "needs a number"),
-        ("wheel_gain=0", "must be > 0"),
-        ("sensor_noise=-0.1", "must be >= 0"),
+        ("wheel_gain=0", r"must be in \[0.01, 100\]"),
+        ("sensor_noise=-0.1", r"must be in \[0, 1\]"),
+        ("mass=1e-6", r"must be in \[0.01, 100\]"),
+        ("friction=1e300", r"must be in \[0.01, 100\]"),
+        ("mass=nan", "needs a number"),
+        ("mass=inf", "needs a number"),
+        ("mass=1.5,mass=2", "given twice"),
+        ("mass=1.5, mass =2", "given twice"),
     ],
 )
 def test_bad_specs_are_refused(spec, message):
@@ -78,5 +84,5 @@ def test_cli_reports_bad_perturbations(tmp_path):
         [sys.executable, "-m", "robotmaze", "rollout", "--steps", "5", "--perturb", "mass=0"],
         capture_output=True, text=True, cwd=tmp_path,
     )  # fmt: skip
-    assert result.returncode == 2 and "must be > 0" in result.stderr
+    assert result.returncode == 2 and "must be in [0.01, 100]" in result.stderr
     assert "Traceback" not in result.stderr

@@ -4,23 +4,47 @@ The contract (models/robots/README.md) is what makes robots swappable: a file th
 passes `check_robot` works with the task, the tutor and the ESN without a code change,
 because everything they need (wheel radius, track width, sensor angles and ranges) is
 read here from the compiled model, never from a side table.
+
+A robot file is read once, by `parse` (PyMJCF, what the task attaches to the arena), and
+the contract is checked on that parse compiled: what `check-robot` accepts, `rollout` runs.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import os
+import re
+import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 import mujoco
 import numpy as np
+from dm_control import mjcf
 
 from robotmaze.errors import UsageError, first_line
 from robotmaze.world.geometry import rotation_matrix
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+
+def _models_dir() -> Path:
+    """The MJCF models: inside the installed package (a wheel ships them as
+    `robotmaze/models`), else at the top of the source checkout, where they live."""
+    packaged = Path(str(importlib.resources.files("robotmaze"))) / "models"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parents[2] / "models"
+
+
+MODELS_DIR = _models_dir()
 ROBOTS_DIR = MODELS_DIR / "robots"
 DEFAULT_ROBOT = "reference"
+# Bounds checked before a robot file is parsed in full: the shipped robots are about 5 kB
+# and 60 elements, so these leave room for far richer robots while refusing files that
+# would take minutes and gigabytes to compile (100k geoms: 27 s, 538 MB).
+MAX_ROBOT_FILE_BYTES = 1_000_000
+MAX_ROBOT_ELEMENTS = 5_000
+# A number token that is NaN or infinite, as float() would read it.
+_NON_FINITE = re.compile(r"(?<![\w.])[-+]?(nan|inf|infinity)(?![\w.])", re.IGNORECASE)
 
 CHASSIS = "chassis"
 WHEEL_ACTUATORS = ("left_wheel", "right_wheel")
@@ -96,11 +120,78 @@ def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, index: int) -> str:
     return mujoco.mj_id2name(model, obj, index) or f"#{index}"
 
 
-def _compile(path: Path) -> mujoco.MjModel:
+def _prescan(path: Path) -> None:
+    """A cheap pass over the XML, before PyMJCF: bounds the element count and refuses
+    attributes holding NaN or infinities (MuJoCo would accept most of them)."""
+    count = 0
     try:
-        return mujoco.MjModel.from_xml_path(str(path))
+        for _, element in ElementTree.iterparse(path, events=("start",)):
+            count += 1
+            if count > MAX_ROBOT_ELEMENTS:
+                raise _fail(
+                    path, f"has more than {MAX_ROBOT_ELEMENTS:,} XML elements: too large a robot"
+                )
+            for name, value in element.attrib.items():
+                if _NON_FINITE.search(value):
+                    raise _fail(
+                        path,
+                        f"<{element.tag} {name}={value!r}> is not a finite number; "
+                        "give finite values",
+                    )
+    except ElementTree.ParseError as error:
+        raise _fail(path, f"is not well-formed XML: {first_line(error)}") from None
+    except (OSError, UnicodeError) as error:
+        raise _fail(path, f"cannot be read: {first_line(error)}") from None
+
+
+def parse(path: str | os.PathLike) -> mjcf.RootElement:
+    """Reads a robot file with PyMJCF, after bounding its size and element count.
+
+    The one parse of a robot file: `check_robot` compiles it to check the contract, the
+    task attaches it to the arena (`task.compose`).
+
+    Raises:
+      RobotContractError: when the file is too large, not XML, or PyMJCF refuses it.
+    """
+    path = Path(path)
+    size = path.stat().st_size
+    if size > MAX_ROBOT_FILE_BYTES:
+        raise _fail(
+            path, f"is {size:,} bytes, more than the {MAX_ROBOT_FILE_BYTES:,} a robot may have"
+        )
+    _prescan(path)
+    try:
+        return mjcf.from_path(str(path))
+    except Exception as error:  # PyMJCF raises many types; all mean "cannot read".
+        raise _fail(path, f"PyMJCF cannot read it: {first_line(error)}") from None
+
+
+def _compile(path: Path, robot_model: mjcf.RootElement) -> mujoco.MjModel:
+    try:
+        return mujoco.MjModel.from_xml_string(
+            robot_model.to_xml_string(), assets=robot_model.get_assets()
+        )
     except ValueError as error:  # MuJoCo reports XML and compile errors as ValueError.
         raise _fail(path, f"does not compile as MJCF: {first_line(error)}") from None
+    except Exception as error:  # PyMJCF's serialisation: its many error types.
+        raise _fail(path, f"PyMJCF cannot write it out: {first_line(error)}") from None
+
+
+# Model arrays that must hold finite numbers (MuJoCo accepts "nan" in most attributes).
+_FINITE_FIELDS = (
+    "body_pos", "body_quat", "body_mass", "body_inertia", "body_subtreemass", "jnt_axis",
+    "jnt_pos", "dof_damping", "dof_armature", "geom_size", "geom_pos", "geom_quat",
+    "geom_friction", "site_pos", "site_quat", "sensor_cutoff", "actuator_ctrlrange",
+    "actuator_gainprm", "actuator_biasprm", "actuator_gear",
+)  # fmt: skip
+
+
+def _check_finite(path: Path, model: mujoco.MjModel) -> None:
+    for field in _FINITE_FIELDS:
+        if not np.all(np.isfinite(getattr(model, field))):
+            raise _fail(path, f"has a value that is not a finite number in {field}")
+    if not model.body_subtreemass[0] > 0:
+        raise _fail(path, "has no positive mass")
 
 
 def check_robot(robot: str | os.PathLike | None) -> RobotParams:
@@ -116,7 +207,8 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
       RobotContractError: with one line naming the first thing that is wrong.
     """
     path = resolve(robot)
-    model = _compile(path)
+    model = _compile(path, parse(path))
+    _check_finite(path, model)
 
     free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
     if free:
@@ -188,7 +280,7 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
         site = model.sensor_objid[sensor]
         if model.site_bodyid[site] != chassis:
             raise _fail(path, f"rangefinder '{sensor_name}' must sit on the '{CHASSIS}' body")
-        if model.sensor_cutoff[sensor] <= 0:
+        if not model.sensor_cutoff[sensor] > 0:
             raise _fail(path, f"rangefinder '{sensor_name}' needs a positive cutoff [m]")
         ray = rotation_matrix(model.site_quat[site])[:, 2]  # Rangefinders look along site +z.
         if abs(ray[2]) > 1 - _MIN_AXIS_ALIGNMENT:
@@ -200,7 +292,7 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
 
     actuators = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in WHEEL_ACTUATORS]
     return RobotParams(
-        name=model.names.split(b"\0", 1)[0].decode() or path.stem,
+        name=model.names.split(b"\0", 1)[0].decode(errors="replace") or path.stem,
         path=path,
         wheel_radius=float(np.mean(radii)),
         track_width=float(np.linalg.norm(wheel_pos[0] - wheel_pos[1])),

@@ -43,6 +43,7 @@ from robotmaze.world.robot import (
     RobotContractError,
     RobotParams,
     check_robot,
+    parse,
 )
 from robotmaze.world.trajectory import Event
 from robotmaze.world.variations import Perturbations
@@ -286,12 +287,7 @@ def compose(robot: RobotParams) -> tuple[mjcf.RootElement, str]:
       The composed MJCF model and the robot's namespace in it.
     """
     arena = mjcf.from_path(str(ARENA_PATH))
-    try:
-        robot_model = mjcf.from_path(str(robot.path))
-    except Exception as error:  # PyMJCF raises many types; all mean "cannot attach".
-        raise RobotContractError(
-            f"robot file {robot.path}: PyMJCF cannot read it: {first_line(error)}"
-        ) from None
+    robot_model = parse(robot.path)  # The parse `check_robot` checked.
     # PyMJCF refuses to merge differing <compiler> settings; the arena needs none of its
     # own, so it takes the robot's (for example angle="radian").
     for name, value in robot_model.compiler.get_attributes().items():
@@ -335,7 +331,12 @@ def load(
     """
     params = check_robot(robot)
     arena, namespace = compose(params)
-    physics = Physics.from_mjcf_model(arena)
+    try:
+        physics = Physics.from_mjcf_model(arena)
+    except ValueError as error:  # MuJoCo's compile errors of the composed scene.
+        raise RobotContractError(
+            f"robot file {params.path}: does not compile in the arena: {first_line(error)}"
+        ) from None
     wiring = Wiring.from_model(physics.model.ptr, namespace)
     physics.bind(wiring)
     perturbations = perturb if isinstance(perturb, Perturbations) else variations.parse(perturb)

@@ -48,14 +48,23 @@ class Perturbations:
         }
 
 
-_POSITIVE = ("friction", "mass", "wheel_gain")
+# name -> (lowest, highest, why): each perturbation's valid range. The scales stop at 100x
+# either way: beyond that it is another robot, better written as a robot file.
+BOUNDS = {
+    "friction": (0.01, 100.0, "a scale of the robot's friction"),
+    "mass": (0.01, 100.0, "a scale of the robot's masses"),
+    "wheel_gain": (0.01, 100.0, "a scale of the commanded wheel speed"),
+    "sensor_noise": (0.0, 1.0, "a std on sensor values that lie in [0, 1]"),
+    "sensor_angle_deg": (-180.0, 180.0, "a turn of the rangefinders [deg]"),
+}
 
 
 def parse(spec: str | None) -> Perturbations:
     """Reads `friction=0.5,mass=1.5,...` (see the module docstring); None or "" for none.
 
     Raises:
-      UsageError: on an unknown name, a missing or non-numeric value, or one out of range.
+      UsageError: on an unknown or repeated name, a missing or non-numeric value, or one
+        outside its range (`BOUNDS`).
     """
     if not spec:
         return Perturbations()
@@ -63,17 +72,22 @@ def parse(spec: str | None) -> Perturbations:
     values: dict[str, float] = {}
     for item in spec.split(","):
         name, sep, text = item.strip().partition("=")
+        name = name.strip()
         if name not in names:
             raise UsageError(f"unknown perturbation {name!r} in {spec!r}: use {', '.join(names)}")
+        if name in values:
+            raise UsageError(f"perturbation {name!r} is given twice in {spec!r}: give it once")
         try:
             value = float(text) if sep else float("nan")
         except ValueError:
             value = float("nan")
         if not np.isfinite(value):
             raise UsageError(f"perturbation {name!r} needs a number, as in {name}=0.5")
-        if (name in _POSITIVE and value <= 0) or (name == "sensor_noise" and value < 0):
-            bound = "> 0" if name in _POSITIVE else ">= 0"
-            raise UsageError(f"perturbation {name!r} must be {bound}, got {value:g}")
+        low, high, why = BOUNDS[name]
+        if not low <= value <= high:
+            raise UsageError(
+                f"perturbation {name!r} must be in [{low:g}, {high:g}] ({why}), got {value:g}"
+            )
         values[name] = value
     return Perturbations(**values)
 
