@@ -1,0 +1,153 @@
+"""Tests for the recording sinks: the flags, the file, and a live run into a real Rerun server."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import signal
+import socket
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+
+import robotmaze
+from robotmaze.control import rollout
+from robotmaze.control.tutor import BraitenbergTutor
+from robotmaze.errors import UsageError
+from robotmaze.recording import scene3d, streams
+from robotmaze.recording.rollout_log import write_rollout
+from robotmaze.world.task import CONTROL_TIMESTEP_S
+
+RERUN_CLI = pathlib.Path(sys.executable).with_name("rerun")
+STEPS = 60
+RECEIVE_TIMEOUT_S = 60.0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser()
+    streams.add_args(parser, default="recordings/x.rrd")
+    return parser
+
+
+@pytest.fixture(scope="module")
+def rollout_data():
+    """A short tutor rollout with its bodies' poses."""
+    env = robotmaze.load(seed=0, tutor_walls=True, time_limit=float("inf"))
+    recorder = scene3d.BodyRecorder.for_env(env, STEPS)
+    tutor = BraitenbergTutor(env.task.robot, CONTROL_TIMESTEP_S)
+    log = rollout.run(env, tutor, STEPS, progress=False, observer=recorder)
+    return env.task.layout, log, recorder.poses()
+
+
+def test_flags() -> None:
+    """--save and --rrd are one option; --connect takes an optional address."""
+    parse = _parser().parse_args
+    assert parse([]).rrd == "recordings/x.rrd"
+    assert parse(["--save", "a.rrd"]).rrd == parse(["--rrd", "a.rrd"]).rrd == "a.rrd"
+    assert streams.Live.from_args(parse([])) == streams.Live()
+    assert not streams.Live.from_args(parse(["--headless"])).enabled
+    assert parse(["--connect"]).connect == streams.DEFAULT_URL
+    assert parse(["--connect", "9000"]).connect == "rerun+http://127.0.0.1:9000/proxy"
+    url = "rerun+http://10.0.0.2:9876/proxy"
+    assert streams.Live.from_args(parse(["--connect", url, "--headless"])).connect == url
+    with pytest.raises(SystemExit):
+        parse(["--connect", "localhost"])
+    with pytest.raises(UsageError):
+        streams.Live.from_args(parse(["--spawn", "--headless"]))
+
+
+def test_save_and_rrd_alike(tmp_path: pathlib.Path, rollout_data) -> None:
+    """--save PATH and --rrd PATH write recordings with the same entities."""
+    layout, log, poses = rollout_data
+    entities = []
+    for flag in ("--save", "--rrd"):
+        args = _parser().parse_args([flag, str(tmp_path / f"{flag[2:]}.rrd")])
+        write_rollout(args.rrd, layout, log, scene=poses, live=streams.Live.from_args(args))
+        entities.append(set(rrc.RrdReader(args.rrd).store().schema().entity_paths()))
+    assert entities[0] == entities[1]
+    assert {"/maze/robot", "/scene/rays"} <= entities[0]
+
+
+def test_needs_a_sink(rollout_data) -> None:
+    """Without a file a recording needs a live sink."""
+    layout, log, _ = rollout_data
+    with pytest.raises(UsageError):
+        write_rollout(None, layout, log)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _received_rows(path: pathlib.Path, entity: str) -> int:
+    """Rows of `entity` in the (still growing) file the server writes; 0 if unreadable yet."""
+    if not path.is_file() or path.stat().st_size == 0:
+        return 0
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a file being written has no footer yet
+            chunks = rrc.RrdReader(path).stream().filter(content=entity).to_chunks()
+    except Exception:  # a message half-written
+        return 0
+    return sum(c.to_record_batch().num_rows for c in chunks)
+
+
+def test_headless_connect_to_a_real_server(tmp_path: pathlib.Path, rollout_data) -> None:
+    """--headless --connect streams the run to a Rerun server process (and still writes the
+    file): the server, `rerun --port P --save FILE`, stores what it receives."""
+    layout, log, poses = rollout_data
+    port = _free_port()
+    received = tmp_path / "received.rrd"
+    home = tmp_path / "home"
+    env = {
+        **os.environ,
+        **{
+            v: str(home / v.lower()) for v in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME")
+        },
+    }
+    subprocess.run([RERUN_CLI, "analytics", "disable"], env=env, check=True, capture_output=True)
+    server = subprocess.Popen(
+        [RERUN_CLI, "--bind", "127.0.0.1", "--port", str(port), "--save", str(received)],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + RECEIVE_TIMEOUT_S
+        while not _listening(port):
+            assert server.poll() is None, server.stderr.read().decode()[-2000:]
+            assert time.monotonic() < deadline, "the server did not start"
+            time.sleep(0.2)
+        args = _parser().parse_args(
+            ["--headless", "--connect", str(port), "--save", str(tmp_path / "local.rrd")]
+        )
+        write_rollout(args.rrd, layout, log, scene=poses, live=streams.Live.from_args(args))
+        while _received_rows(received, "/maze/robot") < STEPS:
+            assert time.monotonic() < deadline, "the server did not receive the run"
+            time.sleep(0.5)
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)  # the `rerun` entry point runs the binary as a child
+        server.wait(timeout=10)
+    assert _received_rows(received, "/scene/rays") == STEPS
+    local = rrc.RrdReader(tmp_path / "local.rrd")
+    assert len(local.stream().filter(content="/maze/robot").to_chunks()) > 0
+    assert np.all(
+        np.concatenate(
+            [
+                c.to_record_batch().column("step").to_numpy()
+                for c in local.stream().filter(content="/maze/robot", is_static=False).to_chunks()
+            ]
+        )
+        == np.arange(STEPS)
+    )
