@@ -1,10 +1,11 @@
-"""Training an ESN on a tutor dataset, as `robotmaze train` and the experiment scripts do.
+"""Training an ESN on a tutor dataset, as `robotmaze train` and the experiments do.
 
-One function joins the pieces: the dataset's inputs (sensors, plus cues for a cued
-config) and target (the tutor's unwrapped heading command), `esn.train_and_evaluate`
-(fit on the first `train_steps`, open-loop test on the rest), and the facts a closed
-loop needs later, kept in the model file: where the closed loop starts (with the
-reservoir state carried over) and the data it came from.
+`train_and_evaluate` is the paper's protocol on any series: fit on the first `train_steps`
+steps, test open loop on the rest (continuing from the state training ended in), scores of
+`robotmaze.reservoir.metrics`. `train` joins it to a tutor dataset: the dataset's inputs
+(sensors, plus cues for a cued config) and target (the tutor's unwrapped heading command),
+and the facts a closed loop needs later, kept in the model file: where the closed loop
+starts (with the reservoir state carried over) and the data it came from.
 
 An uncued closed loop starts where training ended, as in the reference code. A cued one
 starts at the first decision after that: training may end with the robot in the middle of
@@ -18,31 +19,113 @@ still ahead of it.
 from __future__ import annotations
 
 import os
+import time
 from typing import Any
+
+import numpy as np
 
 from robotmaze.errors import UsageError
 from robotmaze.learning.dataset import Dataset, file_sha256
-from robotmaze.reservoir import esn
+from robotmaze.reservoir import series, targets
+from robotmaze.reservoir.config import EsnConfig, load_config
+from robotmaze.reservoir.metrics import heading_error_rad, metrics
+from robotmaze.reservoir.network import Esn
+
+TEST_CHUNK_STEPS = 4096  # Steps per open-loop test run when only outputs are kept (memory).
+
+
+def train_and_evaluate(
+    inputs: np.ndarray, headings: np.ndarray, config: EsnConfig, seed: int
+) -> tuple[Esn, dict[str, Any]]:
+    """Builds an ESN, fits it on the first `train_steps` steps, tests it open loop on the rest.
+
+    The test run continues from the state where training ended, as in the reference code.
+    Afterwards the returned network is put back at the end of training (its state and its
+    noise generator), so a closed loop started from it begins where training ended and
+    draws the same noise it would have without the test run; the state the test run ended
+    in is returned separately.
+
+    Args:
+      inputs: (T, n_inputs), T > train_steps.
+      headings: (T,) or (T, 1), the tutor's unwrapped heading [rad].
+      config: hyperparameters.
+      seed: decides every matrix and the noise.
+
+    Returns:
+      (esn, result) where result holds: "metrics" (see `metrics`, on the test block, of the
+      readout's outputs against their targets: the heading itself, or its (cos, sin) for a
+      "heading_vector" target; plus "heading_rmse_rad", the wrapped heading error),
+      "predictions" (T - train_steps,) headings, "state_after_test" (units,),
+      "train_steps", "test_steps", "seed", and "timings" in seconds: "build_seconds"
+      (drawing the matrices), "fit_seconds" (reservoir run over the training block plus
+      ridge solve), "run_seconds" (the open-loop test run).
+
+    Raises:
+      UsageError: on wrong shapes, or no test steps.
+    """
+    x = series.check_inputs(inputs, config.n_inputs)
+    y = series.check_headings(headings, len(x))
+    if len(x) <= config.train_steps:
+        raise UsageError(
+            f"need more than train_steps = {config.train_steps} steps to test, got {len(x)}"
+        )
+    start = time.perf_counter()
+    esn = Esn(config, seed)
+    built = time.perf_counter()
+    esn.fit(x, y)
+    fitted = time.perf_counter()
+    end_of_training = esn.checkpoint()
+    outputs = _test_outputs(esn, x[config.train_steps :])
+    ran = time.perf_counter()
+    state_after_test = esn.state
+    esn.restore(end_of_training)
+    test = y[config.train_steps :]
+    predictions = targets.decode(config.target, outputs)
+    result = {
+        "metrics": {
+            **metrics(targets.encode(config.target, test), outputs),
+            "heading_rmse_rad": heading_error_rad(test, predictions),
+        },
+        "predictions": predictions,
+        "state_after_test": state_after_test,
+        "train_steps": config.train_steps,
+        "test_steps": len(x) - config.train_steps,
+        "seed": esn.seed,
+        "timings": {
+            "build_seconds": built - start,
+            "fit_seconds": fitted - built,
+            "run_seconds": ran - fitted,
+        },
+    }
+    return esn, result
+
+
+def _test_outputs(esn: Esn, inputs: np.ndarray) -> np.ndarray:
+    """`esn.run_outputs(inputs)[0]` without keeping every state (in chunks; same numbers)."""
+    outputs = np.empty((len(inputs), esn.config.n_outputs))
+    for start in range(0, len(inputs), TEST_CHUNK_STEPS):
+        stop = start + TEST_CHUNK_STEPS
+        outputs[start:stop] = esn.run_outputs(inputs[start:stop])[0]
+    return outputs
 
 
 def train(
-    data: Dataset, config: esn.EsnConfig, seed: int, *, data_sha256: str = ""
-) -> tuple[esn.Esn, dict[str, Any]]:
+    data: Dataset, config: EsnConfig, seed: int, *, data_sha256: str = ""
+) -> tuple[Esn, dict[str, Any]]:
     """Fits an ESN on `data` and tests it open loop.
 
     Returns:
-      The ESN (its state where training ended) and the result of
-      `esn.train_and_evaluate`, plus "extra": what `save_model` keeps with the model.
+      The ESN (its state where training ended) and the result of `train_and_evaluate`,
+      plus "extra": what the model file keeps with the model.
+
+    Raises:
+      UsageError: unless the config takes the robot's inputs (`EsnConfig.check_robot_inputs`).
     """
-    cued = config.n_inputs == 10
-    if config.n_inputs not in (8, 10):
-        raise UsageError(
-            f"an ESN here takes 8 inputs (sensors) or 10 (with cues), not {config.n_inputs}"
-        )
-    inputs = data.inputs(cues=cued)
-    model, result = esn.train_and_evaluate(inputs, data.target, config, seed)
+    config.check_robot_inputs()
+    inputs = data.inputs(cues=config.cued)
+    model, result = train_and_evaluate(inputs, data.target, config, seed)
     start = config.train_steps
-    if cued:
+    if config.cued:
         after = data.decision_steps[data.decision_steps >= config.train_steps]
         if after.size == 0:
             raise UsageError(
@@ -58,15 +141,15 @@ def train(
         "closed_loop_start": [float(v) for v in data.pose[start]],
         "closed_loop_start_step": start,
         "open_loop": result["metrics"],
-        "cued": cued,
+        "cued": config.cued,
     }
     return model, result
 
 
 def train_file(
     data_path: str | os.PathLike, config_name: str, seed: int
-) -> tuple[esn.Esn, dict[str, Any]]:
+) -> tuple[Esn, dict[str, Any]]:
     """`train` on a dataset file with a named preset or a TOML config."""
     data = Dataset.load(data_path)
-    config = esn.load_config(config_name)
+    config = load_config(config_name)
     return train(data, config, seed, data_sha256=file_sha256(data_path))

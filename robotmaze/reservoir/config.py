@@ -1,0 +1,247 @@
+"""The ESN's hyperparameters: `EsnConfig`, its validation, and the presets and TOML files.
+
+A config is data: the shipped presets are TOML files in `robotmaze/reservoir/presets/`
+(`esn_<name>.toml`), and a user's TOML file overrides one of them field by field. Every
+field is checked when a config is built, so a bad file fails with a message naming its key.
+
+The inputs are the robot's: its rangefinders (`robot.NUM_RANGEFINDERS`), then, for a cued
+network, the itinerary's cues (`itinerary.NUM_CUES`). `EsnConfig.cued` says which, so no
+caller counts columns itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robotmaze.errors import UsageError, first_line
+from robotmaze.reservoir import targets
+from robotmaze.world.itinerary import NUM_CUES
+from robotmaze.world.robot import NUM_RANGEFINDERS
+
+NOISE_PLACEMENTS = ("post_leak", "pre_activation")
+PRESET_NAMES = ("uncued", "cued", "uncued_code", "uncued_physics", "cued_physics")
+CUED_INPUTS = NUM_RANGEFINDERS + NUM_CUES  # Sensors, then the cues of experiment 2.
+ROBOT_INPUT_COUNTS = (NUM_RANGEFINDERS, CUED_INPUTS)  # What a robot's ESN can take.
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class EsnConfig:
+    """Hyperparameters of the ESN (the paper's table plus the reference code's training split).
+
+    Rates and step counts are per control step. Construction validates every field and raises
+    `UsageError` naming the field, so a config read from a file fails with a clear message.
+
+    Attributes:
+      spectral_radius: spectral radius of W (dimensionless).
+      leak_rate: leak rate lr of the units, in (0, 1] [1/step].
+      ridge: Tikhonov regularisation of the readout (>= 0).
+      units: number of reservoir neurons.
+      n_inputs: input columns: 8 sensors, then cues (10 with the 2 cues of experiment 2).
+      input_connectivity: density of Win, in (0, 1].
+      rc_connectivity: density of W, in (0, 1].
+      noise: std of the Gaussian reservoir noise added every step (ReservoirPy 0.3 `noise_rc`).
+      noise_placement: "post_leak" (0.3's formula, the noise is added to the new state) or
+        "pre_activation" (added to tanh's argument, so scaled by lr and tanh').
+      input_scaling: scale of the sensor columns of Win (and of all columns if uncued).
+      cue_scaling: scale of the cue columns (inputs 8 and up) of Win; None when uncued.
+      bias_scaling: scale of the reservoir bias. 0 is ReservoirPy 0.4's default (no bias);
+        ReservoirPy 0.3 drew a Bernoulli +-1 bias on a fraction `input_connectivity` of the
+        units, which 1.0 reproduces.
+      warmup: steps discarded from the start of training before the readout is fitted.
+      train_steps: training block length [steps]; the reference trains on the first block
+        and tests on the rest.
+      input_to_readout: the readout sees [u; x] (the paper's equation) rather than x alone.
+      target: what the readout outputs (`robotmaze.reservoir.targets`): "heading", the unwrapped
+        heading (the paper's), or "heading_vector", its (cos, sin), which has no winding.
+    """
+
+    spectral_radius: float
+    leak_rate: float
+    ridge: float
+    units: int = 1400
+    n_inputs: int = NUM_RANGEFINDERS
+    input_connectivity: float = 0.2
+    rc_connectivity: float = 0.19
+    noise: float = 1e-2
+    noise_placement: str = "post_leak"
+    input_scaling: float = 1.0
+    cue_scaling: float | None = None
+    bias_scaling: float = 0.0
+    warmup: int = 800
+    train_steps: int = 8000
+    input_to_readout: bool = True
+    target: str = "heading"
+
+    @property
+    def n_outputs(self) -> int:
+        """Readout outputs: 1 for "heading", 2 for "heading_vector"."""
+        return targets.n_outputs(self.target)
+
+    @property
+    def cued(self) -> bool:
+        """Whether the inputs are the sensors and then the cues (experiment 2's network)."""
+        return self.n_inputs == CUED_INPUTS
+
+    def check_robot_inputs(self) -> None:
+        """Raises UsageError unless the robot can feed this network: its sensors, or its
+        sensors and the cues (a config for another task may take any number of inputs)."""
+        if self.n_inputs not in ROBOT_INPUT_COUNTS:
+            raise UsageError(
+                f"an ESN here takes {NUM_RANGEFINDERS} inputs (sensors) or {CUED_INPUTS} "
+                f"(with {NUM_CUES} cues), not {self.n_inputs}"
+            )
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = _typed_value(field.name, getattr(self, field.name), field.type)
+            object.__setattr__(self, field.name, value)
+        _check_range(self)
+
+    def input_scaling_vector(self) -> np.ndarray:
+        """Per-input scale of Win's columns, shape (n_inputs,): sensors, then cues."""
+        scale = np.full(self.n_inputs, self.input_scaling)
+        if self.cue_scaling is not None:
+            scale[NUM_RANGEFINDERS:] = self.cue_scaling
+        return scale
+
+    def to_dict(self) -> dict[str, Any]:
+        """All fields as a JSON-ready dict (inverse of `from_dict`)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "ESN config") -> EsnConfig:
+        """The config with these fields; every field without a default must be present.
+
+        Args:
+          data: field name -> value, e.g. `to_dict()`'s output read back from JSON.
+          source: where the dict came from, prefixed to error messages.
+
+        Raises:
+          UsageError: on an unknown or missing key, or a value of the wrong type or range.
+        """
+        _check_keys(data, source)
+        required = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
+        missing = [name for name in required if name not in data]
+        if missing:
+            raise UsageError(f"{source}: missing ESN config key(s) {', '.join(missing)}")
+        try:
+            return cls(**data)
+        except UsageError as error:
+            raise UsageError(f"{source}: {error}") from error
+
+
+def _typed_value(name: str, value: Any, annotation: str) -> Any:
+    """`value` checked against the field's annotation ("int", "float", ...), floats as float."""
+    is_number = isinstance(value, int | float) and not isinstance(value, bool)
+    if annotation == "int":
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise UsageError(f"ESN config key {name!r} must be an integer, got {value!r}")
+    if annotation == "bool":
+        if isinstance(value, bool):
+            return value
+        raise UsageError(f"ESN config key {name!r} must be true or false, got {value!r}")
+    if annotation == "str":
+        if isinstance(value, str):
+            return value
+        raise UsageError(f"ESN config key {name!r} must be a string, got {value!r}")
+    if value is None and annotation == "float | None":
+        return None
+    if is_number and math.isfinite(value):
+        return float(value)
+    raise UsageError(f"ESN config key {name!r} must be a finite number, got {value!r}")
+
+
+def _check_range(config: EsnConfig) -> None:
+    """Raises UsageError for the first field outside its valid range."""
+    rules = [
+        ("units", config.units >= 1, ">= 1"),
+        ("n_inputs", config.n_inputs >= 1, ">= 1"),
+        ("input_connectivity", 0 < config.input_connectivity <= 1, "in (0, 1]"),
+        ("rc_connectivity", 0 < config.rc_connectivity <= 1, "in (0, 1]"),
+        ("noise", config.noise >= 0, ">= 0"),
+        ("noise_placement", config.noise_placement in NOISE_PLACEMENTS, f"{NOISE_PLACEMENTS}"),
+        ("spectral_radius", config.spectral_radius > 0, "> 0"),
+        ("leak_rate", 0 < config.leak_rate <= 1, "in (0, 1]"),
+        ("ridge", config.ridge >= 0, ">= 0"),
+        ("bias_scaling", config.bias_scaling >= 0, ">= 0"),
+        ("warmup", config.warmup >= 0, ">= 0"),
+        ("train_steps", config.train_steps > config.warmup, "> warmup"),
+        ("target", config.target in targets.TARGETS, f"one of {targets.TARGETS}"),
+    ]
+    for name, ok, rule in rules:
+        if not ok:
+            raise UsageError(
+                f"ESN config key {name!r} must be {rule}, got {getattr(config, name)!r}"
+            )
+    if config.cue_scaling is not None and config.n_inputs <= NUM_RANGEFINDERS:
+        raise UsageError(
+            f"ESN config: cue_scaling needs cue inputs after the {NUM_RANGEFINDERS} sensors, "
+            f"but n_inputs is {config.n_inputs}"
+        )
+
+
+def _check_keys(data: Mapping[str, Any], source: str) -> None:
+    known = {f.name for f in dataclasses.fields(EsnConfig)}
+    for key in data:
+        if key not in known:
+            raise UsageError(
+                f"{source}: unknown ESN config key {key!r} (known: {', '.join(sorted(known))})"
+            )
+
+
+def _read_preset(name: str) -> EsnConfig:
+    """The preset shipped as `robotmaze/reservoir/presets/esn_<name>.toml`."""
+    text = (
+        resources.files("robotmaze")
+        .joinpath("reservoir", "presets", f"esn_{name}.toml")
+        .read_text()
+    )
+    return EsnConfig.from_dict(tomllib.loads(text), source=f"preset {name!r}")
+
+
+#: The shipped hyperparameter sets, read from robotmaze/reservoir/presets/esn_*.toml.
+PRESETS: dict[str, EsnConfig] = {name: _read_preset(name) for name in PRESET_NAMES}
+
+
+def load_config(name_or_path: str | Path) -> EsnConfig:
+    """A preset by name ("uncued", "cued"), or a TOML file that overrides one.
+
+    The file holds EsnConfig fields (`leak_rate = 0.05`) and optionally `preset = "cued"`,
+    the base it overrides ("uncued" if absent). A cued base cannot be turned uncued from
+    TOML (TOML has no null): start from "uncued" instead.
+
+    Raises:
+      UsageError: on an unknown name or missing file, invalid TOML, an unknown key or a
+        value of the wrong type or range (the message names the key).
+    """
+    if str(name_or_path) in PRESETS:
+        return PRESETS[str(name_or_path)]
+    path = Path(name_or_path)
+    if not path.is_file():
+        raise UsageError(
+            f"{name_or_path}: neither an ESN preset ({', '.join(PRESETS)}) nor a config file"
+        )
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise UsageError(f"{path}: unreadable ESN config ({first_line(error)})") from error
+    base_name = data.pop("preset", "uncued")
+    if base_name not in PRESETS:
+        raise UsageError(
+            f"{path}: ESN config key 'preset' must be one of {', '.join(PRESETS)}, "
+            f"got {base_name!r}"
+        )
+    _check_keys(data, str(path))
+    try:
+        return dataclasses.replace(PRESETS[base_name], **data)
+    except UsageError as error:
+        raise UsageError(f"{path}: {error}") from error
