@@ -13,6 +13,10 @@ Three promises, kept here for every output of the package:
   write of the same target.
 - Reports are valid JSON (`write_json`): NaN and infinities, which JSON cannot hold,
   are written as null ("no number").
+
+And one for reading: a .npz file's shapes and dtypes are read from its headers
+(`npz_headers`) before any array is decompressed, so a loader can bound the memory a
+file asks for before it is spent (`load_npz_arrays` then reads only the named arrays).
 """
 
 from __future__ import annotations
@@ -28,12 +32,15 @@ import stat
 import struct
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from robotmaze.errors import UsageError
+import numpy as np
+
+from robotmaze.errors import UsageError, first_line
 
 PathLike = str | os.PathLike
 
@@ -353,3 +360,63 @@ def write_json(path: PathLike, data: Any) -> None:
     text = json.dumps(finite_or_none(data), indent=2, allow_nan=False) + "\n"
     with atomic_path(path, ".json") as tmp:
         tmp.write_text(text)
+
+
+# What reading a damaged or foreign zip can raise (zipfile and zlib are not uniform).
+_ZIP_ERRORS = (
+    zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, ValueError, OSError, EOFError,
+    NotImplementedError, RuntimeError, struct.error, KeyError, UnicodeDecodeError,
+)  # fmt: skip
+# numpy's bound on a .npy header (its default), so a header cannot ask for much either.
+_NPY_MAX_HEADER_BYTES = 10_000
+
+
+def _unreadable(what: str, path: Path, error: BaseException) -> UsageError:
+    return UsageError(
+        f"{what} {path} is not a readable .npz file (truncated or foreign?): {first_line(error)}"
+    )
+
+
+def npz_headers(path: PathLike, what: str = "file") -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Name -> (shape, dtype) of every array in a .npz file, read from the .npy headers
+    alone: no array data is decompressed.
+
+    Raises:
+      UsageError: when the file is not a zip of .npy arrays ("`what` PATH is not ...").
+    """
+    path = Path(path)
+    headers = {}
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for info in archive.infolist():
+                if not info.filename.endswith(".npy"):
+                    raise ValueError(f"member {info.filename!r} is not a .npy array")
+                with archive.open(info) as member:
+                    version = np.lib.format.read_magic(member)
+                    read = {
+                        (1, 0): np.lib.format.read_array_header_1_0,
+                        (2, 0): np.lib.format.read_array_header_2_0,
+                    }.get(version)
+                    if read is None:
+                        raise ValueError(f"unsupported .npy version {version}")
+                    shape, _fortran, dtype = read(member, max_header_size=_NPY_MAX_HEADER_BYTES)
+                if dtype.hasobject:
+                    raise ValueError(f"array {info.filename!r} holds Python objects (pickle)")
+                headers[info.filename[: -len(".npy")]] = (tuple(shape), dtype)
+    except _ZIP_ERRORS as error:
+        raise _unreadable(what, path, error) from None
+    return headers
+
+
+def load_npz_arrays(path: PathLike, names: Iterable[str], what: str = "file") -> dict[str, Any]:
+    """Reads the named arrays of a .npz file (check their `npz_headers` first), no pickle.
+
+    Raises:
+      UsageError: when an array cannot be read ("`what` PATH is not ...").
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {name: npz[name] for name in names}
+    except _ZIP_ERRORS as error:
+        raise _unreadable(what, path, error) from None

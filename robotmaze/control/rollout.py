@@ -5,6 +5,11 @@ and a `heading_command` attribute (the tutor and the ESN both are). Row t of the
 resulting `Trajectory` holds the observation the policy saw at step t, the action it
 chose and the heading it commanded; events carry the step of the observation in which
 they were detected.
+
+Physics that blows up (dm_control's `PhysicsError`, raised on any MuJoCo warning: NaN
+accelerations, a contact buffer overflow, ...) ends the run cleanly instead of losing it:
+the trajectory keeps the steps before it, with an "unstable" event at the step that
+failed, so the summary reports `first_failure_kind = "unstable"` (see `unstable`).
 """
 
 from __future__ import annotations
@@ -17,12 +22,16 @@ import numpy as np
 from dm_control.rl import control
 from tqdm import tqdm
 
-from robotmaze.errors import UsageError
+from robotmaze.errors import UsageError, check_int, first_line
 from robotmaze.world.itinerary import sequence_accuracy
-from robotmaze.world.trajectory import Trajectory
+from robotmaze.world.trajectory import Event, Trajectory
 
 # A loop of the 8 takes about 380 control steps: this long without a stem pass is a stall.
 STALL_STEPS = 1_000
+# The longest run: 1,000,000 control steps are 14 h of simulated time (the study's longest
+# run is 50,000) and about 0.5 GB of trajectory in memory.
+MAX_STEPS = 1_000_000
+UNSTABLE = "unstable"  # The event kind (and failure kind) of physics that blew up.
 
 
 class Policy(Protocol):
@@ -50,14 +59,20 @@ def run(
     physics step), to record what the trajectory does not hold (e.g. reservoir states).
 
     Returns:
-      The trajectory; `env.task` keeps the itinerary (decisions, completed loops).
+      The trajectory; `env.task` keeps the itinerary (decisions, completed loops). If the
+      physics became unstable at step t, it holds rows 0..t and an "unstable" event at t.
+
+    Raises:
+      UsageError: on a step count outside [1, MAX_STEPS], or physics unstable at the start.
     """
-    if steps < 1:
-        raise UsageError(f"steps must be at least 1, got {steps}")
+    steps = check_int(steps, "steps", 1, MAX_STEPS, "at most 14 h of simulated time")
     task, physics = env.task, env.physics
     log = Trajectory.empty(steps, len(task.layout.tutor_walls))
     log.sensor_angles = task.robot.sensor_angles.copy()
-    timestep = env.reset()
+    try:
+        timestep = env.reset()
+    except control.PhysicsError as error:
+        raise UsageError(f"the physics is unstable from the start: {first_line(error)}") from None
     policy.reset(timestep.observation)
     for t in tqdm(
         range(steps), desc=description, unit="step", disable=not progress, mininterval=0.5
@@ -76,13 +91,28 @@ def run(
         log.heading_command[t] = policy.heading_command
         log.collisions[t] = task.collided
         log.tutor_walls[t] = task.tutor_walls()
-        timestep = env.step(action)
+        try:
+            timestep = env.step(action)
+        except control.PhysicsError as error:
+            return _ended_unstable(log, task.events(), t, first_line(error))
         if timestep.last() and t < steps - 1:
             raise UsageError(
                 f"the episode ended after {t + 1} steps; raise the time limit to run {steps}"
             )
     log.events = [e for e in task.events() if e.step < steps]
     return log
+
+
+def _ended_unstable(log: Trajectory, events: list[Event], t: int, message: str) -> Trajectory:
+    """The rows 0..t of `log`, with its events and an "unstable" event at step t."""
+    kept = log.truncated(t + 1)
+    kept.events = [*(e for e in events if e.step <= t), Event(t, UNSTABLE, message)]
+    return kept
+
+
+def unstable(log: Trajectory) -> Event | None:
+    """The "unstable" event of a run whose physics blew up (its label says why), else None."""
+    return next((e for e in log.events if e.kind == UNSTABLE), None)
 
 
 def alternation_accuracy(decisions: str) -> float | None:
@@ -94,8 +124,13 @@ def alternation_accuracy(decisions: str) -> float | None:
 
 def first_failure(log: Trajectory) -> tuple[int, str] | None:
     """The first failure as (step, kind), kind one of "collision", "off_course",
-    "repeated_decision" (two loops alike in a row) or "stall" (no stem pass for
-    `STALL_STEPS`: circling, stuck); None if there is none."""
+    "repeated_decision" (two loops alike in a row), "stall" (no stem pass for
+    `STALL_STEPS`: circling, stuck) or "unstable" (the physics blew up, which ends the
+    run; it comes first whenever it happens, since what the run did before it may be the
+    physics going wrong already); None if there is none."""
+    blown = unstable(log)
+    if blown is not None:
+        return blown.step, UNSTABLE
     failures = [(int(s), "collision") for s in np.flatnonzero(log.collisions)[:1]]
     failures += [(e.step, "off_course") for e in log.events if e.kind == "off_course"][:1]
     decisions = [e for e in log.events if e.kind == "decision"]

@@ -18,7 +18,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -27,14 +26,16 @@ import numpy as np
 from robotmaze import __version__
 from robotmaze.control import rollout
 from robotmaze.control.tutor import BraitenbergTutor
-from robotmaze.errors import UsageError
-from robotmaze.files import atomic_path
+from robotmaze.errors import UsageError, check_nonnegative, check_seed
+from robotmaze.files import atomic_path, load_npz_arrays, npz_headers
 from robotmaze.world.itinerary import NUM_CUES, parse_sequence
 from robotmaze.world.robot import NUM_RANGEFINDERS
 from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S, load
 
 DEFAULT_HEADING_NOISE_RAD = 0.1
 DEFAULT_STEPS = 50_000
+MAX_STEPS = rollout.MAX_STEPS  # Rows of a dataset file at most (what a run can record).
+MAX_METADATA_BYTES = 1_000_000  # Of the metadata JSON (about 500 bytes when generated).
 FORMAT = "robotmaze.dataset/1"
 # Loop labels as stored: 0 none (before the first decision / after the last), 1 L, 2 R.
 LOOP_CODES = {"": 0, "L": 1, "R": 2}
@@ -106,43 +107,81 @@ class Dataset:
     def load(cls, path: str | os.PathLike) -> Dataset:
         """Reads and validates a dataset file.
 
+        Shapes and dtypes are checked from the .npy headers before any array is
+        decompressed, so a file cannot ask for more memory than `MAX_STEPS` rows take.
+
         Raises:
-          UsageError: missing, truncated or foreign files, wrong keys, shapes or dtypes.
+          UsageError: missing, truncated or foreign files, wrong keys, shapes, dtypes or
+            values, metadata that is not a JSON object.
         """
         path = Path(path)
         if not path.is_file():
             raise UsageError(f"dataset not found: {path} (make one with `robotmaze generate`)")
-        try:
-            with np.load(path, allow_pickle=False) as npz:
-                contents = {name: npz[name] for name in npz.files}
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError) as error:
-            raise UsageError(
-                f"dataset {path} is not a readable .npz file (truncated or foreign?): {error}"
-            ) from None
-        if "metadata" not in contents:
+        headers = npz_headers(path, "dataset")
+        if "metadata" not in headers:
             raise UsageError(f"dataset {path} has no metadata: not a robotmaze dataset")
-        try:
-            metadata = json.loads(str(contents.pop("metadata")))
-        except json.JSONDecodeError:
-            raise UsageError(f"dataset {path} has unreadable metadata") from None
-        if metadata.pop("format", None) != FORMAT:
-            raise UsageError(f"dataset {path} is not a {FORMAT} file")
-        missing = [name for name in (*_PER_STEP, *_EVENTS) if name not in contents]
+        missing = [name for name in (*_PER_STEP, *_EVENTS) if name not in headers]
         if missing:
             raise UsageError(f"dataset {path} lacks {', '.join(missing)}")
-        steps = contents["target"].shape[0] if contents["target"].ndim else -1
-        for name, (kind, tail) in {**_PER_STEP, **_EVENTS}.items():
-            array = contents[name]
-            rows = steps if name in _PER_STEP else array.shape[0] if array.ndim else -1
-            if array.dtype.kind != kind or array.shape != (rows, *tail):
-                raise UsageError(
-                    f"dataset {path}: '{name}' has shape {array.shape} and dtype {array.dtype}, "
-                    f"expected {(rows, *tail)} of kind '{kind}'"
-                )
+        _check_headers(path, headers)
+        contents = load_npz_arrays(path, ["metadata", *_PER_STEP, *_EVENTS], "dataset")
+        metadata = _metadata(path, contents.pop("metadata"))
+        steps = contents["target"].shape[0]
         if steps != metadata.get("steps"):
             said = metadata.get("steps")
             raise UsageError(f"dataset {path}: {steps} rows but its metadata says {said}")
-        return cls(**{name: contents[name] for name in (*_PER_STEP, *_EVENTS)}, metadata=metadata)
+        _check_values(path, contents)
+        return cls(**contents, metadata=metadata)
+
+
+def _check_headers(path: Path, headers: dict[str, tuple[tuple[int, ...], np.dtype]]) -> None:
+    """Raises UsageError unless every array has its kind and shape, within the bounds."""
+    shape, dtype = headers["metadata"]
+    if shape != () or dtype.kind != "U" or dtype.itemsize > MAX_METADATA_BYTES:
+        raise UsageError(f"dataset {path}: 'metadata' is not one JSON text")
+    target_shape = headers["target"][0]
+    steps = target_shape[0] if len(target_shape) == 1 else -1
+    if not 1 <= steps <= MAX_STEPS:
+        raise UsageError(
+            f"dataset {path}: 'target' has shape {target_shape}, expected (steps,) with "
+            f"1 <= steps <= {MAX_STEPS:,} (the longest run)"
+        )
+    for name, (kind, tail) in {**_PER_STEP, **_EVENTS}.items():
+        shape, dtype = headers[name]
+        rows = steps if name in _PER_STEP else shape[0] if len(shape) == 1 else -1
+        if dtype.kind != kind or dtype.itemsize > 8 or shape != (rows, *tail) or rows > steps:
+            raise UsageError(
+                f"dataset {path}: '{name}' has shape {shape} and dtype {dtype}, "
+                f"expected {(rows, *tail)} of kind '{kind}'"
+            )
+
+
+def _metadata(path: Path, text: np.ndarray) -> dict[str, Any]:
+    """The metadata JSON object, without its format entry (checked)."""
+    try:
+        metadata = json.loads(str(text))
+    except (ValueError, RecursionError):
+        raise UsageError(f"dataset {path} has unreadable metadata") from None
+    if not isinstance(metadata, dict):
+        raise UsageError(f"dataset {path}: its metadata is not a JSON object")
+    if metadata.pop("format", None) != FORMAT:
+        raise UsageError(f"dataset {path} is not a {FORMAT} file")
+    return metadata
+
+
+def _check_values(path: Path, contents: dict[str, np.ndarray]) -> None:
+    """Raises UsageError on non-finite numbers, unknown loop codes or events out of range."""
+    for name, (kind, _) in _PER_STEP.items():
+        if kind == "f" and not np.all(np.isfinite(contents[name])):
+            raise UsageError(f"dataset {path}: '{name}' holds NaN or infinite values")
+    for name in ("loop", "next_decision"):
+        if np.any(contents[name] > max(LOOP_CODES.values())):
+            raise UsageError(f"dataset {path}: '{name}' holds codes other than {LOOP_CODES}")
+    steps = contents["target"].shape[0]
+    for name in _EVENTS:
+        events = contents[name]
+        if np.any((events < 0) | (events >= steps)) or np.any(np.diff(events) < 0):
+            raise UsageError(f"dataset {path}: '{name}' are not increasing steps in [0, {steps})")
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -170,8 +209,8 @@ def generate(
       The dataset and the rollout's `Trajectory` (for recordings).
     """
     sequence = parse_sequence(sequence)
-    if heading_noise_rad < 0:
-        raise UsageError(f"heading noise must be >= 0 rad, got {heading_noise_rad}")
+    seed = check_seed(seed)
+    heading_noise_rad = check_nonnegative(heading_noise_rad, "heading noise", "rad")
     env = load(robot, seed=seed, time_limit=float("inf"), tutor_walls=True, cues=True,
                sequence=sequence, perturb=perturb)  # fmt: skip
     tutor = BraitenbergTutor(
@@ -181,6 +220,12 @@ def generate(
         random=np.random.default_rng(seed),
     )
     log = rollout.run(env, tutor, steps, progress=progress, description="generate")
+    blown = rollout.unstable(log)
+    if blown is not None:
+        raise UsageError(
+            f"the physics became unstable at step {blown.step} ({blown.label}): no dataset "
+            "written; use milder perturbations"
+        )
     decisions = [e for e in log.events if e.kind == "decision"]
     loop = np.zeros(steps, np.uint8)
     next_decision = np.zeros(steps, np.uint8)
