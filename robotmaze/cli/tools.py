@@ -1,85 +1,52 @@
-"""The `robotmaze` command line.
-
-Every sub-command runs headless. Bad input (a missing or contract-breaking robot file,
-an invalid sequence, a bad number) ends with one line on stderr and exit status 2.
-"""
+"""The tool commands: `rollout`, `generate`, `train`, `analyse` and `check-robot`."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
-from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from robotmaze.cli.arguments import add_world_arguments, npz_path, positive_int
+from robotmaze.control import rollout
+from robotmaze.control.esn_policy import load_esn_policy
+from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.errors import UsageError
-
-EXIT_USAGE = 2
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {value}")
-    return value
+from robotmaze.experiments import reservoir_analysis as analysis
+from robotmaze.files import write_json
+from robotmaze.learning import dataset, training
+from robotmaze.recording import rollout_log as recording
+from robotmaze.world.itinerary import resolve_sequence
+from robotmaze.world.robot import check_robot
+from robotmaze.world.task import load
 
 
-def _npz_path(text: str) -> Path:
-    path = Path(text)
-    if path.suffix != ".npz":
-        raise argparse.ArgumentTypeError(f"must end in .npz, got {text!r}")
-    return path
+def _rollout_env(args: argparse.Namespace) -> tuple[Any, Any, bool]:
+    """The environment, the policy and whether tutor walls are on, from the flags."""
+    sequence = resolve_sequence(args.sequence, args.seed)
+    if args.controller == "esn":
+        if not args.model:
+            raise UsageError("--controller esn needs --model PATH (from `robotmaze train`)")
+        env, policy = load_esn_policy(
+            args.model, args.robot, seed=args.seed, sequence=sequence, perturb=args.perturb
+        )
+        return env, policy, False
+    env = load(
+        args.robot,
+        seed=args.seed,
+        time_limit=float("inf"),
+        tutor_walls=args.tutor_walls,
+        sequence=sequence,
+        perturb=args.perturb,
+    )
+    policy = BraitenbergTutor.for_env(env, heading_noise_rad=args.heading_noise, seed=args.seed)
+    return env, policy, args.tutor_walls
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
-    from robotmaze.control import rollout
-    from robotmaze.control.tutor import BraitenbergTutor
-    from robotmaze.files import write_json
-    from robotmaze.recording import rollout_log as recording
-    from robotmaze.world.itinerary import resolve_sequence
-    from robotmaze.world.task import CONTROL_TIMESTEP_S, load
-
-    sequence = resolve_sequence(args.sequence, args.seed)
-    if args.controller == "esn":
-        from robotmaze.control.esn_policy import EsnPolicy
-        from robotmaze.reservoir.esn import Esn
-
-        if not args.model:
-            raise UsageError("--controller esn needs --model PATH (from `robotmaze train`)")
-        model = Esn.load(args.model)
-        start = model.metadata.get("extra", {}).get("closed_loop_start")
-        env = load(
-            args.robot,
-            seed=args.seed,
-            time_limit=float("inf"),
-            cues=model.config.n_inputs == 10,
-            sequence=sequence,
-            start=tuple(start) if start else None,
-            perturb=args.perturb,
-        )
-        policy = EsnPolicy(model, env.task.robot, CONTROL_TIMESTEP_S)
-        tutor_walls = False
-    else:
-        env = load(
-            args.robot,
-            seed=args.seed,
-            time_limit=float("inf"),
-            tutor_walls=args.tutor_walls,
-            sequence=sequence,
-            perturb=args.perturb,
-        )
-        policy = BraitenbergTutor(
-            env.task.robot,
-            CONTROL_TIMESTEP_S,
-            heading_noise_rad=args.heading_noise,
-            random=np.random.default_rng(args.seed),
-        )
-        tutor_walls = args.tutor_walls
+    env, policy, tutor_walls = _rollout_env(args)
     log = rollout.run(env, policy, args.steps, progress=not args.quiet, description=args.controller)
     if args.controller == "esn":
         log.series["esn/heading"] = log.heading_command.copy()
@@ -126,9 +93,6 @@ def _describe(summary: dict) -> str:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
-    from robotmaze.learning import dataset
-    from robotmaze.world.itinerary import resolve_sequence
-
     out = args.out
     data, _ = dataset.generate(
         args.robot,
@@ -150,9 +114,6 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from robotmaze.files import write_json
-    from robotmaze.learning import training
-
     out = args.out
     model, result = training.train_file(args.data, args.config, args.seed)
     model.save(out, extra=result["extra"])
@@ -177,8 +138,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_analyse(args: argparse.Namespace) -> int:
-    from robotmaze.analysis import reservoir_analysis as analysis
-
     results = analysis.analyse(
         args.model,
         steps=args.steps,
@@ -203,8 +162,6 @@ def _cmd_analyse(args: argparse.Namespace) -> int:
 
 
 def _cmd_check_robot(args: argparse.Namespace) -> int:
-    from robotmaze.world.robot import check_robot
-
     params = check_robot(args.robot)
     report = {
         "name": params.name,
@@ -226,78 +183,7 @@ def _cmd_check_robot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_study(args: argparse.Namespace) -> int:
-    import dataclasses
-
-    from robotmaze.experiments import study
-    from robotmaze.learning.dataset import Dataset
-
-    size = study.SIZES["full" if args.full else "quick"]
-    overrides = {
-        "steps": args.steps,
-        "uncued_runs": args.runs,
-        "cued_runs": args.cued_runs,
-        "closed_loop_steps": args.closed_loop_steps,
-        "analysis_steps": args.analysis_steps,
-    }
-    overrides = {k: v for k, v in overrides.items() if v is not None}
-    if overrides:
-        size = dataclasses.replace(size, name="custom", **overrides)
-    report = study.run(
-        size,
-        seed=args.seed,
-        workers=args.workers,
-        robot=args.robot,
-        data=Dataset.load(args.data) if args.data else None,
-        cued_data=Dataset.load(args.cued_data) if args.cued_data else None,
-        uncued_config=args.uncued_config,
-        cued_config=args.cued_config,
-        out=args.out,
-        rrd=args.rrd,
-        figures_dir=args.figures,
-        progress=not args.quiet,
-    )
-    print()
-    for row in report["rows"]:
-        print(f"{row['result']}:\n  paper: {row['paper']}\n  ours:  {row['ours']}")
-    print(f"\nreport: {args.out} and {Path(args.out).with_suffix('.md')}\n"
-          f"recording: {args.rrd}  (open with: rerun {args.rrd})")  # fmt: skip
-    return 0
-
-
-def dataset_defaults() -> dict[str, float]:
-    """Defaults of `robotmaze generate`, from the dataset module."""
-    from robotmaze.learning import dataset
-
-    return {"steps": dataset.DEFAULT_STEPS, "heading_noise_rad": dataset.DEFAULT_HEADING_NOISE_RAD}
-
-
-def _add_world_arguments(p: argparse.ArgumentParser) -> None:
-    """The robot, the tutor walls' sequence, perturbations and the progress bar."""
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
-    p.add_argument(
-        "--sequence",
-        default="RL",
-        help="loops requested, repeated: L/R or A/B letters (A = L = top loop), or 'random' "
-        "for 64 random letters drawn from --seed; the tutor walls force them and, for a cued "
-        "ESN, the cues ask for them",
-    )
-    p.add_argument(
-        "--perturb",
-        help="robot perturbations, e.g. friction=0.5,mass=1.5,sensor_noise=0.02,"
-        "wheel_gain=0.9,sensor_angle_deg=3 (see robotmaze/variations.py)",
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="robotmaze",
-        description="A physically simulated reproduction of 'From implicit learning to "
-        "explicit representations' (reservoir computing in an 8-maze).",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_rollout(sub: Any) -> None:
     p = sub.add_parser("rollout", help="drive the robot headless; write a .rrd and a summary")
     p.add_argument(
         "--controller",
@@ -306,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the Braitenberg tutor (with tutor walls) or a trained ESN (without them)",
     )
     p.add_argument("--model", help="ESN model .npz (from `robotmaze train`) for --controller esn")
-    p.add_argument("--steps", type=_positive_int, default=10_000, help="control steps")
+    p.add_argument("--steps", type=positive_int, default=10_000, help="control steps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rrd", help="recording path (default recordings/CONTROLLER.rrd)")
     p.add_argument("--summary", help="JSON summary path (default: the .rrd path with .json)")
@@ -322,22 +208,26 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="std of noise on the heading sent to the wheels each step [rad]",
     )
-    _add_world_arguments(p)
+    add_world_arguments(p)
     p.set_defaults(func=_cmd_rollout)
 
+
+def _add_generate(sub: Any) -> None:
     p = sub.add_parser("generate", help="record a tutor dataset (.npz) for training an ESN")
-    p.add_argument("--steps", type=_positive_int, default=dataset_defaults()["steps"])
+    p.add_argument("--steps", type=positive_int, default=dataset.DEFAULT_STEPS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--heading-noise",
         type=float,
-        default=dataset_defaults()["heading_noise_rad"],
+        default=dataset.DEFAULT_HEADING_NOISE_RAD,
         help="std of noise on the heading sent to the wheels each step [rad]",
     )
-    p.add_argument("--out", required=True, type=_npz_path, help="output .npz path")
-    _add_world_arguments(p)
+    p.add_argument("--out", required=True, type=npz_path, help="output .npz path")
+    add_world_arguments(p)
     p.set_defaults(func=_cmd_generate)
 
+
+def _add_train(sub: Any) -> None:
     p = sub.add_parser("train", help="train an ESN on a tutor dataset; print open-loop scores")
     p.add_argument("--data", required=True, help="dataset .npz from `robotmaze generate`")
     p.add_argument(
@@ -349,15 +239,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="decides every reservoir matrix")
     p.add_argument(
-        "--out", required=True, type=_npz_path, help="model .npz path (a .json report beside it)"
+        "--out", required=True, type=npz_path, help="model .npz path (a .json report beside it)"
     )
     p.set_defaults(func=_cmd_train)
 
+
+def _add_analyse(sub: Any) -> None:
     p = sub.add_parser(
         "analyse", help="PCA of the reservoir and decoding of the next decision (closed loop)"
     )
     p.add_argument("--model", required=True, help="ESN model .npz from `robotmaze train`")
-    p.add_argument("--steps", type=_positive_int, default=7_200, help="closed-loop steps")
+    p.add_argument(
+        "--steps", type=positive_int, default=analysis.DEFAULT_STEPS, help="closed-loop steps"
+    )
     p.add_argument("--rrd", help="also write a Rerun recording here")
     p.add_argument("--out", default="results/analysis.json", help="results JSON path")
     p.add_argument("--figures", default="results", help="folder for the PNG figures")
@@ -366,60 +260,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_analyse)
 
-    p = sub.add_parser(
-        "study",
-        help="the whole study: tutor data, experiments 1 and 2, the reservoir analysis; "
-        "one report against the paper and one recording",
-    )
-    size = p.add_mutually_exclusive_group()
-    size.add_argument(
-        "--quick",
-        action="store_true",
-        help="4 uncued and 2 cued ESNs, a few minutes on 2 cores (the default)",
-    )
-    size.add_argument("--full", action="store_true", help="the paper's 50 runs of each")
-    p.add_argument("--seed", type=int, default=0, help="decides every random choice")
-    p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
-    p.add_argument("--out", default="results/study.json", help="report JSON (and .md beside)")
-    p.add_argument("--rrd", default="recordings/study.rrd", help="recording path")
-    p.add_argument("--figures", default="results/study", help="folder for the PNG figures")
-    p.add_argument("--data", help="uncued tutor dataset .npz to use instead of generating")
-    p.add_argument("--cued-data", help="cued tutor dataset .npz to use instead of generating")
-    p.add_argument("--uncued-config", default="uncued_physics", help="uncued ESN preset or TOML")
-    p.add_argument("--cued-config", default="cued_physics", help="cued ESN preset or TOML")
-    p.add_argument("--steps", type=_positive_int, help="override: tutor dataset length")
-    p.add_argument("--runs", type=_positive_int, help="override: uncued ESN runs")
-    p.add_argument("--cued-runs", type=_positive_int, help="override: cued ESN runs")
-    p.add_argument(
-        "--closed-loop-steps", type=_positive_int, help="override: closed-loop steps per run"
-    )
-    p.add_argument(
-        "--analysis-steps", type=_positive_int, help="override: steps of the reservoir analysis"
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(func=_cmd_study)
 
+def _add_check_robot(sub: Any) -> None:
     p = sub.add_parser("check-robot", help="check a robot file against the robot contract")
     p.add_argument("robot", help="robot name or MJCF path")
     p.add_argument("--json", action="store_true", help="print the findings as JSON")
     p.set_defaults(func=_cmd_check_robot)
-    return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `robotmaze` console script."""
-    args = build_parser().parse_args(argv)
-    func: Callable[[argparse.Namespace], int] = args.func
-    try:
-        return func(args)
-    except UsageError as error:
-        print(f"robotmaze {args.command}: error: {error}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"robotmaze {args.command}: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def add_parsers(sub: Any) -> None:
+    """Adds rollout, generate, train, analyse and check-robot to the sub-command parsers."""
+    _add_rollout(sub)
+    _add_generate(sub)
+    _add_train(sub)
+    _add_analyse(sub)
+    _add_check_robot(sub)

@@ -6,28 +6,64 @@ tutor walls, from where training ended with the reservoir state carried over, fo
 `closed_loop_steps`. A run *alternates* when it makes no repeated decision, no
 collision and no off-course move. Runs are independent and go to worker processes.
 
-`scripts/experiment1.py` is the command line; `results/experiment1.json` keeps the keys
-listed in `summarize` so results compare across versions.
+`run` runs the seeds (the study calls it too), `experiment` is `robotmaze experiment1`
+(runs, the reservoir analysis of the best run, the files); `results/experiment1.json`
+keeps the keys listed in `summarize` so results compare across versions.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import os
+import tempfile
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
 
-from robotmaze.control import rollout
+from robotmaze.errors import UsageError
+from robotmaze.experiments import paper
+from robotmaze.experiments import runs as jobs
+from robotmaze.experiments.closed_loop import drive, follow
+from robotmaze.experiments.reservoir_analysis import analyse
+from robotmaze.experiments.summaries import keep_best, mean_timings, mean_var
+from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
-from robotmaze.reservoir import esn
+from robotmaze.learning.training import train
+from robotmaze.recording import rollout_log as recording
+from robotmaze.reservoir.config import EsnConfig, load_config
+from robotmaze.world.maze import MazeLayout
+from robotmaze.world.task import load
 from robotmaze.world.trajectory import Trajectory
+
+ANALYSIS_DIR = "experiment1_analysis"  # Beside the results JSON, and the .rrd's stem.
+OPEN_LOOP_KEYS = ("nrmse", "nrmse_std", "r2")  # Averaged over runs in the results JSON.
+# Closed-loop facts listed per run in the results JSON.
+_PER_RUN_KEYS = (
+    "decisions",
+    "first_failure_step",
+    "first_failure_kind",
+    "collisions",
+    "alternation_accuracy",
+)
 
 
 @dataclasses.dataclass
 class RunResult:
-    """One seed's open-loop scores, closed-loop summary and (optionally) its rollout."""
+    """One seed's open-loop scores, closed-loop summary and (optionally) its rollouts.
+
+    Attributes:
+      control: requested sequence -> the closed-loop summary of this (uncued) ESN asked
+        for it: experiment 2's negative control, when `run_seed` was given sequences.
+      control_trajectories: "uncued/SEQ" -> those rollouts (kept with `keep`).
+      model_path: where the trained ESN was saved (given a `model_dir`), as it was when
+        its closed loop started.
+    """
 
     seed: int
     open_loop: dict[str, float]
@@ -35,70 +71,31 @@ class RunResult:
     timings: dict[str, float]
     trajectory: Trajectory | None = None
     predictions: np.ndarray | None = None
+    control: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    control_trajectories: dict[str, Trajectory] = dataclasses.field(default_factory=dict)
+    model_path: str | None = None
 
-
-def drive(
-    model: esn.Esn,
-    start: Sequence[float],
-    steps: int,
-    *,
-    robot: str | None = None,
-    perturb: str | None = None,
-    seed: int = 0,
-    sequence: str = "RL",
-) -> tuple[dict[str, Any], Trajectory]:
-    """Lets a trained ESN drive alone (no tutor walls) from `start`; returns the summary
-    (with "alternates": no failure at all) and the rollout. The ESN's state moves on.
-
-    `sequence` is the requested loops: a cued ESN sees them as cues, and the summary's
-    `requested` and `sequence_accuracy` score every ESN against them.
-    """
-    import robotmaze
-    from robotmaze.control.esn_policy import EsnPolicy
-    from robotmaze.world.task import CONTROL_TIMESTEP_S
-
-    env = robotmaze.load(
-        robot, seed=seed, time_limit=float("inf"), start=tuple(start),
-        cues=model.config.n_inputs == 10, perturb=perturb, sequence=sequence,
-    )  # fmt: skip
-    policy = EsnPolicy(model, env.task.robot, CONTROL_TIMESTEP_S)
-    log = rollout.run(env, policy, steps, progress=False)
-    log.series["esn/heading"] = log.heading_command.copy()
-    summary = rollout.summarize(env, log, seed=seed)
-    summary["alternates"] = summary["first_failure_step"] is None
-    return summary, log
+    def forget_rollouts(self) -> None:
+        """Drops what only a recording needs (the rollouts and predictions)."""
+        self.trajectory = self.predictions = None
+        self.control_trajectories = {}
 
 
 def run_seed(
     data: Dataset,
-    config: esn.EsnConfig,
+    config: EsnConfig,
     seed: int,
     closed_loop_steps: int,
     *,
     robot: str | None = None,
     perturb: str | None = None,
     keep: bool = False,
+    control_sequences: Sequence[str] = (),
+    model_dir: str | os.PathLike | None = None,
 ) -> RunResult:
-    """Trains one ESN and drives with it. With `keep`, the rollout and predictions stay."""
-    return train_and_drive(
-        data, config, seed, closed_loop_steps, robot=robot, perturb=perturb, keep=keep
-    )[2]
-
-
-def train_and_drive(
-    data: Dataset,
-    config: esn.EsnConfig,
-    seed: int,
-    closed_loop_steps: int,
-    *,
-    robot: str | None = None,
-    perturb: str | None = None,
-    keep: bool = False,
-) -> tuple[esn.Esn, list[float], RunResult]:
-    """`run_seed`, also returning the ESN, put back where its closed loop started (state
-    and noise), and that start pose, so that it can drive again (e.g. other requests)."""
-    from robotmaze.learning.training import train
-
+    """Trains one ESN and drives with it, then (from the same start) asks it for each of
+    `control_sequences`. With `keep`, the rollouts and predictions stay; with `model_dir`,
+    the ESN is saved there."""
     started = time.perf_counter()
     model, result = train(data, config, seed)
     trained = time.perf_counter()
@@ -106,62 +103,86 @@ def train_and_drive(
     checkpoint = model.checkpoint()
     summary, log = drive(model, start, closed_loop_steps, robot=robot, perturb=perturb, seed=seed)
     model.restore(checkpoint)
-    run = RunResult(
+    path = None
+    if model_dir is not None:
+        path = str(Path(model_dir) / f"uncued_{seed}.npz")
+        model.save(path, extra={"closed_loop_start": start})
+    timings = {
+        "fit_s": result["timings"]["fit_seconds"],
+        "open_loop_s": result["timings"]["run_seconds"],
+        "closed_loop_s": time.perf_counter() - trained,
+        "total_s": time.perf_counter() - started,
+    }
+    control, control_trajectories = follow(
+        model,
+        start,
+        control_sequences,
+        seed,
+        closed_loop_steps,
+        robot=robot,
+        perturb=perturb,
+        keep=keep,
+        prefix="uncued",
+    )
+    return RunResult(
         seed=seed,
         open_loop=result["metrics"],
         closed_loop=summary,
-        timings={
-            "fit_s": result["timings"]["fit_seconds"],
-            "open_loop_s": result["timings"]["run_seconds"],
-            "closed_loop_s": time.perf_counter() - trained,
-            "total_s": time.perf_counter() - started,
-        },
+        timings=timings,
         trajectory=log if keep else None,
         predictions=result["predictions"] if keep else None,
+        control=control,
+        control_trajectories=control_trajectories,
+        model_path=path,
     )
-    return model, start, run
 
 
-def _mean_var(values: Sequence[float]) -> dict[str, float]:
-    array = np.asarray(values, dtype=float)
-    return {"mean": float(array.mean()), "var": float(array.var())}
+def run(
+    data: Dataset,
+    config: EsnConfig,
+    *,
+    runs: int,
+    closed_loop_steps: int,
+    seed: int = 0,
+    workers: int = 1,
+    robot: str | None = None,
+    control_sequences: Sequence[str] = (),
+    model_dir: str | os.PathLike | None = None,
+    progress: bool = True,
+    description: str = "ESN runs",
+) -> list[RunResult]:
+    """`run_seed` for seeds `seed`, `seed + 1`, ... in worker processes, in seed order.
+
+    Only the best and the worst run (`score`) keep their rollouts, for the recordings.
+    """
+    seeds = [seed + i for i in range(runs)]
+    calls = [
+        functools.partial(
+            run_seed,
+            data,
+            config,
+            s,
+            closed_loop_steps,
+            robot=robot,
+            keep=True,
+            control_sequences=control_sequences,
+            model_dir=model_dir,
+        )
+        for s in seeds
+    ]
+    results = jobs.run_jobs(
+        calls,
+        workers=workers,
+        description=description,
+        progress=progress,
+        on_result=_keep_best_and_worst,
+    )
+    _keep_best_and_worst(results)
+    return results
 
 
-def summarize(
-    runs: Sequence[RunResult], config: esn.EsnConfig, data: Dataset, timings: dict[str, float]
-) -> dict[str, Any]:
-    """The results JSON: open-loop table, closed-loop counts, config, seeds, timings."""
-    closed = [r.closed_loop for r in runs]
-    return {
-        "open_loop": {
-            "nrmse": _mean_var([r.open_loop["nrmse"] for r in runs]),
-            "nrmse_std": _mean_var([r.open_loop["nrmse_std"] for r in runs]),
-            "r2": _mean_var([r.open_loop["r2"] for r in runs]),
-            "paper": {
-                "nrmse": {"mean": 0.0171, "var": 5.4466e-06},
-                "r2": {"mean": 0.9962, "var": 1.0192e-06},
-            },
-        },
-        "closed_loop": {
-            "runs": len(runs),
-            "alternating_runs": sum(c["alternates"] for c in closed),
-            "decisions": [c["decisions"] for c in closed],
-            "first_failure_step": [c["first_failure_step"] for c in closed],
-            "first_failure_kind": [c["first_failure_kind"] for c in closed],
-            "collisions": [c["collisions"] for c in closed],
-            "alternation_accuracy": [c["alternation_accuracy"] for c in closed],
-            "steps": closed[0]["steps"] if closed else 0,
-        },
-        "config": config.to_dict(),
-        "seeds": [r.seed for r in runs],
-        "data": data.metadata,
-        "timings": {
-            **timings,
-            "per_run_mean_s": {
-                key: float(np.mean([r.timings[key] for r in runs])) for key in runs[0].timings
-            },
-        },
-    }
+def _keep_best_and_worst(results: list[RunResult]) -> None:
+    keep_best(results, score, RunResult.forget_rollouts, worst_too=True)
 
 
 def score(run: RunResult) -> tuple:
@@ -169,6 +190,39 @@ def score(run: RunResult) -> tuple:
     failure = run.closed_loop["first_failure_step"]
     survived = run.closed_loop["steps"] if failure is None else failure
     return (survived, len(run.closed_loop["decisions"]), -run.open_loop["nrmse"])
+
+
+def best(results: Sequence[RunResult]) -> RunResult:
+    """The best run by `score`."""
+    return max(results, key=score)
+
+
+def worst(results: Sequence[RunResult]) -> RunResult:
+    """The worst run by `score`."""
+    return min(results, key=score)
+
+
+def summarize(
+    runs: Sequence[RunResult], config: EsnConfig, data: Dataset, timings: dict[str, float]
+) -> dict[str, Any]:
+    """The results JSON: open-loop table, closed-loop counts, config, seeds, timings."""
+    closed = [r.closed_loop for r in runs]
+    return {
+        "open_loop": {
+            **{key: mean_var(r.open_loop[key] for r in runs) for key in OPEN_LOOP_KEYS},
+            "paper": paper.UNCUED_OPEN_LOOP.to_dict(),
+        },
+        "closed_loop": {
+            "runs": len(runs),
+            "alternating_runs": sum(c["alternates"] for c in closed),
+            **{key: [c[key] for c in closed] for key in _PER_RUN_KEYS},
+            "steps": closed[0]["steps"] if closed else 0,
+        },
+        "config": config.to_dict(),
+        "seeds": [r.seed for r in runs],
+        "data": data.metadata,
+        "timings": {**timings, "per_run_mean_s": mean_timings(runs)},
+    }
 
 
 def markdown_table(results: dict[str, Any]) -> str:
@@ -181,9 +235,16 @@ def markdown_table(results: dict[str, Any]) -> str:
         f"{ol['nrmse_std']['mean']:.4f} | {ol['r2']['mean']:.4f} |",
         f"| ours, variance | {ol['nrmse']['var']:.2e} | {ol['nrmse_std']['var']:.2e} | "
         f"{ol['r2']['var']:.2e} |",
-        "| paper, mean over 50 runs | 0.0171 | - | 0.9962 |",
-        "| paper, variance | 5.4e-06 | - | 1.0e-06 |",
+        *paper.UNCUED_OPEN_LOOP.markdown_rows(),
     ]
+    failures = zip(
+        results["seeds"],
+        cl["decisions"],
+        cl["first_failure_step"],
+        cl["first_failure_kind"],
+        cl["collisions"],
+        strict=True,
+    )
     return (
         "# Experiment 1: open loop\n\n" + "\n".join(rows) + "\n\n# Closed loop\n\n"
         f"{cl['alternating_runs']} of {cl['runs']} runs alternate for {cl['steps']} steps "
@@ -191,14 +252,7 @@ def markdown_table(results: dict[str, Any]) -> str:
         "| seed | decisions | first failure | collisions |\n|---|---|---|---|\n"
         + "\n".join(
             f"| {seed} | {d or '-'} | {f'{k} at step {f}' if f is not None else 'none'} | {c} |"
-            for seed, d, f, k, c in zip(
-                results["seeds"],
-                cl["decisions"],
-                cl["first_failure_step"],
-                cl["first_failure_kind"],
-                cl["collisions"],
-                strict=True,
-            )
+            for seed, d, f, k, c in failures
         )
         + "\n\nConfig: `"
         + str(results["config"])
@@ -206,9 +260,81 @@ def markdown_table(results: dict[str, Any]) -> str:
     )
 
 
+def experiment(
+    *,
+    runs: int,
+    steps: int,
+    closed_loop_steps: int,
+    workers: int,
+    config: str = "uncued_physics",
+    robot: str | None = None,
+    seed: int = 0,
+    data: str | os.PathLike | None = None,
+    out: str | os.PathLike = "results/experiment1.json",
+    rrd: str | os.PathLike = "recordings/experiment1.rrd",
+    analysis_steps: int = 7_200,
+) -> dict[str, Any]:
+    """`robotmaze experiment1`: the tutor dataset (generated from `seed`, or the file
+    `data`), `runs` ESNs (`run`), the reservoir analysis of the best one (skipped for
+    `analysis_steps` 0), and the results JSON, its markdown table and the recording.
+
+    Raises:
+      UsageError: on a bad config or dataset, or a dataset too short for the config.
+    """
+    out, rrd = Path(out), Path(rrd)
+    esn_config = load_config(config)
+    started = time.perf_counter()
+    if data is not None:
+        tutor_data = Dataset.load(data)
+    else:
+        (tutor_data,) = jobs.generate_datasets(robot, ["RL"], steps=steps, seed=seed, workers=1)
+    generated = time.perf_counter()
+    if tutor_data.steps <= esn_config.train_steps:
+        raise UsageError(
+            f"the dataset has {tutor_data.steps} steps; training takes "
+            f"{esn_config.train_steps}, so nothing is left to test: use more --steps"
+        )
+    with tempfile.TemporaryDirectory(prefix="robotmaze-experiment1-") as model_dir:
+        found = run(
+            tutor_data,
+            esn_config,
+            runs=runs,
+            closed_loop_steps=closed_loop_steps,
+            seed=seed,
+            workers=workers,
+            robot=robot,
+            model_dir=model_dir if analysis_steps > 0 else None,
+        )
+        finished = time.perf_counter()
+        timings = {"generate_s": generated - started, "runs_s": finished - generated}
+        results = summarize(found, esn_config, tutor_data, {**timings, "workers": workers})
+        top = best(found)
+        if analysis_steps > 0:
+            results["analysis"] = _analyse(top, analysis_steps, out, rrd, robot)
+    write_json(out, results)
+    write_text(out.with_suffix(".md"), markdown_table(results))
+    layout = load(robot).task.layout
+    write_recording(rrd, layout, top, worst(found), tutor_data, results)
+    return results
+
+
+def _analyse(top: RunResult, steps: int, out: Path, rrd: Path, robot: str | None) -> dict:
+    """PCA and decoding (`robotmaze analyse`) of the best run's ESN."""
+    folder = out.parent / ANALYSIS_DIR
+    found = analyse(
+        top.model_path,
+        steps=steps,
+        rrd=rrd.with_name(f"{ANALYSIS_DIR}.rrd"),
+        out=folder / "analysis.json",
+        figures_dir=folder,
+        robot=robot,
+    )
+    return {"seed": top.seed, "pca": found["pca"], "decoding": found["decoding"]}
+
+
 def write_recording(
-    path: str,
-    layout: Any,
+    path: str | os.PathLike,
+    layout: MazeLayout,
     best: RunResult,
     worst: RunResult,
     data: Dataset,
@@ -216,11 +342,6 @@ def write_recording(
 ) -> None:
     """`recordings/experiment1.rrd`: the best and worst closed loops, the open-loop
     prediction against the target, and the table, each in its own tab."""
-    import rerun as rr
-    import rerun.blueprint as rrb
-
-    from robotmaze.recording import rollout_log as recording
-
     train_steps = results["config"]["train_steps"]
     views = [
         recording.rollout_view("best", maze_size=layout.size, name=f"best run (seed {best.seed})"),
@@ -231,23 +352,26 @@ def write_recording(
         rrb.TextDocumentView(name="results", origin="/results"),
     ]
     with recording.recording_file(
-        path, recording.blueprint(*views), recording_name="experiment 1"
+        str(path), recording.blueprint(*views), recording_name="experiment 1"
     ) as rec:
         for prefix, run in (("best", best), ("worst", worst)):
             summary = run.closed_loop
             recording.log_rollout(
-                rec, layout, run.trajectory, prefix=prefix,
+                rec,
+                layout,
+                run.trajectory,
+                prefix=prefix,
                 description=f"# {prefix} run: seed {run.seed}\n\nESN alone, no tutor walls, "
                 f"{summary['steps']} steps. Decisions `{summary['decisions'] or '-'}`, "
                 f"collisions {summary['collisions']}, first failure step "
                 f"{summary['first_failure_step']}.",
-            )  # fmt: skip
+            )
         steps = np.arange(train_steps, data.steps)
-        time = [rr.TimeColumn(recording.TIMELINE, sequence=steps)]
-        for name, values in (("target", data.target[train_steps:]),
-                             ("prediction", best.predictions)):  # fmt: skip
+        time_column = [rr.TimeColumn(recording.TIMELINE, sequence=steps)]
+        series = {"target": data.target[train_steps:], "prediction": best.predictions}
+        for name, values in series.items():
             rec.log(f"open_loop/{name}", rr.SeriesLines(names=name), static=True)
-            rec.send_columns(f"open_loop/{name}", time, rr.Scalars.columns(scalars=values))
+            rec.send_columns(f"open_loop/{name}", time_column, rr.Scalars.columns(scalars=values))
         rec.log(
             "results",
             rr.TextDocument(markdown_table(results), media_type=rr.MediaType.MARKDOWN),

@@ -8,72 +8,65 @@ training ended while the task lights the cue for the next letter of each request
 sequence. The cued ESN should follow every sequence, also random ones it never saw; the
 uncued one, blind to the cues, keeps alternating (the negative control).
 
-`scripts/experiment2.py` is the command line; `results/experiment2.json` keeps the keys of
-`summarize` (`open_loop.*`, `sequences.{SEQ}.accuracy`, `uncued_control.{SEQ}.accuracy`).
+`run` runs the seeds (the study calls it too), `experiment` is `robotmaze experiment2`;
+`results/experiment2.json` keeps the keys of `summarize` (`open_loop.*`,
+`sequences.{SEQ}.accuracy`, `uncued_control.{SEQ}.accuracy`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import os
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
 
-from robotmaze.experiments.experiment1 import drive
+from robotmaze.errors import UsageError
+from robotmaze.experiments import paper
+from robotmaze.experiments import runs as jobs
+from robotmaze.experiments.closed_loop import (
+    check_sequences,
+    follow,
+    requested_sequence,
+    requested_series,
+    training_sequence,
+)
+from robotmaze.experiments.summaries import (
+    format_value,
+    keep_best,
+    mean_of_scored,
+    mean_timings,
+    mean_var,
+)
+from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
-from robotmaze.reservoir import esn
-from robotmaze.world.itinerary import LEFT, RANDOM, parse_sequence, random_sequence
+from robotmaze.learning.training import train
+from robotmaze.recording import rollout_log as recording
+from robotmaze.reservoir.config import EsnConfig, load_config
+from robotmaze.world.itinerary import NUM_CUES, RANDOM
+from robotmaze.world.maze import MazeLayout
+from robotmaze.world.robot import NUM_RANGEFINDERS
+from robotmaze.world.task import load
 from robotmaze.world.trajectory import Trajectory
 
-PAPER_SEQUENCES = ("ABAB", "AABB", "AABAABBBABBAABAB")  # The paper's figure 7 and text.
-DEFAULT_SEQUENCES = (*PAPER_SEQUENCES, RANDOM)
+__all__ = [  # With the sequence helpers of `closed_loop`, which experiment 2 is about.
+    "check_sequences",
+    "requested_sequence",
+    "requested_series",
+    "training_sequence",
+]
+
+DEFAULT_SEQUENCES = (*paper.SEQUENCES, RANDOM)
 DEFAULT_CONTROL_SEQUENCES = ("AABB", RANDOM)
 CUED_CONFIG = "cued_physics"
 UNCUED_CONFIG = "uncued_physics"
-PAPER_OPEN_LOOP = {
-    "nrmse": {"mean": 0.0050, "var": 1.2e-7},
-    "r2": {"mean": 0.9997, "var": 2.0e-9},
-}
-# SeedSequence stream keys: the training sequence and the test sequences come from
-# different streams of the same seed, so a test sequence is never the training one.
-_TRAINING_STREAM, _TEST_STREAM = 1, 2
-
-
-def training_sequence(seed: int) -> str:
-    """The random loop sequence the tutor walls force in the cued dataset of `seed`."""
-    return random_sequence(np.random.SeedSequence([seed, _TRAINING_STREAM]))
-
-
-def requested_sequence(name: str, run_seed: int) -> str:
-    """The L/R letters a sequence name stands for: the letters themselves, or for
-    "random" a fresh random sequence drawn from the run's seed."""
-    if name.strip().lower() == RANDOM:
-        return random_sequence(np.random.SeedSequence([run_seed, _TEST_STREAM]))
-    return parse_sequence(name)
-
-
-def check_sequences(names: Sequence[str]) -> list[str]:
-    """The names, validated (letters L/R/A/B, or "random"), duplicates removed.
-
-    Raises:
-      UsageError: on an invalid sequence string.
-    """
-    unique = list(dict.fromkeys(names))
-    for name in unique:
-        requested_sequence(name, 0)
-    return unique
-
-
-def requested_series(trajectory: Trajectory, sequence: str) -> np.ndarray:
-    """(T,) the requested letter at every step as +1 (L, top) or -1 (R, bottom)."""
-    letters = np.array([1.0 if c == LEFT else -1.0 for c in sequence])
-    decided = np.zeros(trajectory.steps, np.int64)
-    for event in trajectory.events:
-        if event.kind == "decision":
-            decided[event.step + 1 :] += 1
-    return letters[decided % len(letters)]
+OPEN_LOOP_KEYS = ("nrmse", "nrmse_std", "r2", "heading_rmse_rad")
 
 
 @dataclasses.dataclass
@@ -88,40 +81,9 @@ class RunResult:
     timings: dict[str, float]
     trajectories: dict[str, Trajectory] = dataclasses.field(default_factory=dict)
 
-
-def follow(
-    model: esn.Esn,
-    start: Sequence[float],
-    names: Sequence[str],
-    seed: int,
-    steps: int,
-    *,
-    robot: str | None,
-    perturb: str | None,
-    keep: bool,
-    prefix: str,
-    trajectories: dict[str, Trajectory],
-) -> dict[str, dict[str, Any]]:
-    """Drives `model` once per sequence, each from the same checkpoint (independent runs)."""
-    checkpoint = model.checkpoint()
-    summaries = {}
-    for name in names:
-        model.restore(checkpoint)
-        sequence = requested_sequence(name, seed)
-        summary, log = drive(
-            model, start, steps, robot=robot, perturb=perturb, seed=seed, sequence=sequence
-        )
-        summary["follows"] = bool(
-            summary["sequence_accuracy"] == 1.0
-            and summary["collisions"] == 0
-            and summary["off_course"] == 0
-        )
-        summaries[name] = summary
-        if keep:
-            log.series["requested"] = requested_series(log, sequence)
-            trajectories[f"{prefix}/{name}"] = log
-    model.restore(checkpoint)
-    return summaries
+    def forget_rollouts(self) -> None:
+        """Drops what only a recording needs (the rollouts)."""
+        self.trajectories = {}
 
 
 def run_seed(
@@ -132,31 +94,30 @@ def run_seed(
     *,
     sequences: Sequence[str] = DEFAULT_SEQUENCES,
     control_sequences: Sequence[str] = DEFAULT_CONTROL_SEQUENCES,
-    cued_config: esn.EsnConfig | None = None,
-    uncued_config: esn.EsnConfig | None = None,
+    cued_config: EsnConfig | None = None,
+    uncued_config: EsnConfig | None = None,
     robot: str | None = None,
     perturb: str | None = None,
     keep: bool = False,
 ) -> RunResult:
     """Trains the cued ESN (and, given `uncued_data`, the uncued control) with `seed` and
     lets each drive `steps` steps per requested sequence."""
-    from robotmaze.learning.training import train
-
     started = time.perf_counter()
-    cued_config = cued_config or esn.load_config(CUED_CONFIG)
-    model, result = train(cued_data, cued_config, seed)
-    trajectories: dict[str, Trajectory] = {}
-    options = {"robot": robot, "perturb": perturb, "keep": keep, "trajectories": trajectories}
+    model, result = train(cued_data, cued_config or load_config(CUED_CONFIG), seed)
+    options = {"robot": robot, "perturb": perturb, "keep": keep}
     start = result["extra"]["closed_loop_start"]
-    cued = follow(model, start, sequences, seed, steps, prefix="cued", **options)
+    cued, trajectories = follow(model, start, sequences, seed, steps, prefix="cued", **options)
     cued_done = time.perf_counter()
     uncued: dict[str, dict[str, Any]] = {}
     if uncued_data is not None and control_sequences:
         control, control_result = train(
-            uncued_data, uncued_config or esn.load_config(UNCUED_CONFIG), seed
+            uncued_data, uncued_config or load_config(UNCUED_CONFIG), seed
         )
         start = control_result["extra"]["closed_loop_start"]
-        uncued = follow(control, start, control_sequences, seed, steps, prefix="uncued", **options)
+        uncued, more = follow(
+            control, start, control_sequences, seed, steps, prefix="uncued", **options
+        )
+        trajectories.update(more)
     return RunResult(
         seed=seed,
         open_loop=result["metrics"],
@@ -172,9 +133,65 @@ def run_seed(
     )
 
 
-def _mean_var(values: Sequence[float]) -> dict[str, float]:
-    array = np.asarray(values, dtype=float)
-    return {"mean": float(array.mean()), "var": float(array.var())}
+def run(
+    cued_data: Dataset,
+    uncued_data: Dataset | None,
+    *,
+    runs: int,
+    closed_loop_steps: int,
+    seed: int = 0,
+    workers: int = 1,
+    sequences: Sequence[str] = DEFAULT_SEQUENCES,
+    control_sequences: Sequence[str] = DEFAULT_CONTROL_SEQUENCES,
+    config: EsnConfig | None = None,
+    robot: str | None = None,
+    progress: bool = True,
+    description: str = "ESN runs",
+) -> list[RunResult]:
+    """`run_seed` for seeds `seed`, `seed + 1`, ... in worker processes, in seed order.
+
+    Only the best run (`score`) keeps its rollouts, for the recording.
+    """
+    calls = [
+        functools.partial(
+            run_seed,
+            cued_data,
+            uncued_data,
+            seed + i,
+            closed_loop_steps,
+            sequences=sequences,
+            control_sequences=control_sequences,
+            cued_config=config,
+            robot=robot,
+            keep=True,
+        )
+        for i in range(runs)
+    ]
+    results = jobs.run_jobs(
+        calls,
+        workers=workers,
+        description=description,
+        progress=progress,
+        on_result=_keep_best,
+    )
+    _keep_best(results)
+    return results
+
+
+def _keep_best(results: list[RunResult]) -> None:
+    keep_best(results, score, RunResult.forget_rollouts)
+
+
+def score(run: RunResult) -> tuple:
+    """Orders runs from worst to best: sequences followed, mean accuracy, then NRMSE."""
+    accuracies = [s["sequence_accuracy"] or 0.0 for s in run.cued.values()]
+    followed = sum(s["follows"] for s in run.cued.values())
+    return (followed, float(np.mean(accuracies)), -run.open_loop["nrmse"])
+
+
+def best(results: Sequence[RunResult]) -> RunResult:
+    """The best run by `score`."""
+    return max(results, key=score)
 
 
 def sequence_table(per_run: Sequence[dict[str, dict[str, Any]]]) -> dict[str, Any]:
@@ -183,9 +200,8 @@ def sequence_table(per_run: Sequence[dict[str, dict[str, Any]]]) -> dict[str, An
     for name in per_run[0] if per_run else ():
         summaries = [run[name] for run in per_run]
         accuracies = [s["sequence_accuracy"] for s in summaries]
-        scored = [a for a in accuracies if a is not None]
         table[name] = {
-            "accuracy": float(np.mean(scored)) if scored else None,
+            "accuracy": mean_of_scored(accuracies),
             "accuracy_per_run": accuracies,
             "followed_runs": sum(s["follows"] for s in summaries),
             "runs": len(summaries),
@@ -201,20 +217,19 @@ def sequence_table(per_run: Sequence[dict[str, dict[str, Any]]]) -> dict[str, An
 
 def summarize(
     runs: Sequence[RunResult],
-    config: esn.EsnConfig,
+    config: EsnConfig,
     cued_data: Dataset,
     uncued_data: Dataset | None,
     timings: dict[str, float],
 ) -> dict[str, Any]:
     """The results JSON: the cued open-loop table, sequence accuracies, the control."""
-    keys = ("nrmse", "nrmse_std", "r2", "heading_rmse_rad")
     return {
         "open_loop": {
-            **{key: _mean_var([r.open_loop[key] for r in runs]) for key in keys},
+            **{key: mean_var(r.open_loop[key] for r in runs) for key in OPEN_LOOP_KEYS},
             "measured_on": "the readout's outputs: (cos, sin) of the heading"
             if config.target == "heading_vector"
             else "the unwrapped heading",
-            "paper": PAPER_OPEN_LOOP,
+            "paper": paper.CUED_OPEN_LOOP.to_dict(),
         },
         "sequences": sequence_table([r.cued for r in runs]),
         "uncued_control": sequence_table([r.uncued for r in runs]),
@@ -226,32 +241,78 @@ def summarize(
             "cued": cued_data.metadata,
             "uncued": uncued_data.metadata if uncued_data is not None else None,
         },
-        "timings": {
-            **timings,
-            "per_run_mean_s": {
-                key: float(np.mean([r.timings[key] for r in runs])) for key in runs[0].timings
-            },
-        },
+        "timings": {**timings, "per_run_mean_s": mean_timings(runs)},
     }
 
 
-def score(run: RunResult) -> tuple:
-    """Orders runs from worst to best: sequences followed, mean accuracy, then NRMSE."""
-    accuracies = [s["sequence_accuracy"] or 0.0 for s in run.cued.values()]
-    followed = sum(s["follows"] for s in run.cued.values())
-    return (followed, float(np.mean(accuracies)), -run.open_loop["nrmse"])
+def experiment(
+    *,
+    runs: int,
+    steps: int,
+    closed_loop_steps: int,
+    workers: int,
+    sequences: Sequence[str] = DEFAULT_SEQUENCES,
+    control_sequences: Sequence[str] = DEFAULT_CONTROL_SEQUENCES,
+    config: str = CUED_CONFIG,
+    robot: str | None = None,
+    seed: int = 0,
+    out: str | os.PathLike = "results/experiment2.json",
+    rrd: str | os.PathLike = "recordings/experiment2.rrd",
+) -> dict[str, Any]:
+    """`robotmaze experiment2`: the cued tutor dataset (and, for the control, the plain
+    alternation), `runs` seeds (`run`), and the results JSON, its markdown table and the
+    recording of the best run.
 
-
-def format_accuracy(value: float | None) -> str:
-    """An accuracy for a table: three decimals, or '-' when there was no decision."""
-    return "-" if value is None else f"{value:.3f}"
+    Raises:
+      UsageError: on an invalid sequence, a config that is not cued, or too few steps.
+    """
+    out, rrd = Path(out), Path(rrd)
+    sequences, controls = check_sequences(sequences), check_sequences(control_sequences)
+    esn_config = load_config(config)
+    if not esn_config.cued:
+        raise UsageError(
+            f"--config {config} is not cued (it has {esn_config.n_inputs} inputs, not "
+            f"{NUM_RANGEFINDERS + NUM_CUES}): use cued_physics or a cued TOML"
+        )
+    if steps <= esn_config.train_steps:
+        raise UsageError(
+            f"--steps {steps} leaves nothing to test after {esn_config.train_steps} "
+            "training steps: use more --steps"
+        )
+    started = time.perf_counter()
+    wanted = [training_sequence(seed), *(["RL"] if controls else [])]
+    made = jobs.generate_datasets(robot, wanted, steps=steps, seed=seed, workers=min(workers, 2))
+    cued_data, uncued_data = made[0], made[1] if controls else None
+    generated = time.perf_counter()
+    found = run(
+        cued_data,
+        uncued_data,
+        runs=runs,
+        closed_loop_steps=closed_loop_steps,
+        seed=seed,
+        workers=workers,
+        sequences=sequences,
+        control_sequences=controls,
+        config=esn_config,
+        robot=robot,
+    )
+    timings = {"generate_s": generated - started, "runs_s": time.perf_counter() - generated}
+    results = summarize(found, esn_config, cued_data, uncued_data, {**timings, "workers": workers})
+    top = best(found)
+    results["recorded_seed"] = top.seed
+    write_json(out, results)
+    write_text(out.with_suffix(".md"), markdown_table(results))
+    write_recording(rrd, load(robot).task.layout, top, results)
+    return results
 
 
 def markdown_table(results: dict[str, Any]) -> str:
     """The open-loop table beside the paper's, and the sequence accuracies, cued and not."""
     ol = results["open_loop"]
     runs = len(results["seeds"])
-    rows = [
+    lines = [
+        "# Experiment 2: open loop (cued ESN)",
+        "",
         "| | NRMSE (range) | NRMSE (std) | R2 | heading RMSE [rad] |",
         "|---|---|---|---|---|",
         f"| ours, mean over {runs} runs | {ol['nrmse']['mean']:.4f} | "
@@ -259,13 +320,7 @@ def markdown_table(results: dict[str, Any]) -> str:
         f"{ol['heading_rmse_rad']['mean']:.4f} |",
         f"| ours, variance | {ol['nrmse']['var']:.2e} | {ol['nrmse_std']['var']:.2e} | "
         f"{ol['r2']['var']:.2e} | {ol['heading_rmse_rad']['var']:.2e} |",
-        "| paper, mean over 50 runs | 0.0050 | - | 0.9997 | - |",
-        "| paper, variance | 1.2e-07 | - | 2.0e-09 | - |",
-    ]
-    lines = [
-        "# Experiment 2: open loop (cued ESN)",
-        "",
-        *rows,
+        *paper.CUED_OPEN_LOOP.markdown_rows(blank_columns=1),
         "",
         f"Measured on {ol['measured_on']}; the paper's on the unwrapped heading.",
         "",
@@ -279,16 +334,14 @@ def markdown_table(results: dict[str, Any]) -> str:
     for name, cued in results["sequences"].items():
         other = control.get(name)
         if other:
-            scored = [a for a in other["alternation_accuracy"] if a is not None]
-            alternation = float(np.mean(scored)) if scored else None
             rest = (
-                f"{format_accuracy(other['accuracy'])} | {other['followed_runs']} of "
-                f"{other['runs']} | {format_accuracy(alternation)} |"
+                f"{format_value(other['accuracy'])} | {other['followed_runs']} of "
+                f"{other['runs']} | {format_value(mean_of_scored(other['alternation_accuracy']))} |"
             )
         else:
             rest = "not run | - | - |"
         lines.append(
-            f"| {name} | {format_accuracy(cued['accuracy'])} | {cued['followed_runs']} of "
+            f"| {name} | {format_value(cued['accuracy'])} | {cued['followed_runs']} of "
             f"{cued['runs']} | " + rest
         )
     lines += [
@@ -307,56 +360,54 @@ def markdown_table(results: dict[str, Any]) -> str:
 
 def log_runs(
     rec: Any,
-    layout: Any,
+    layout: MazeLayout,
     trajectories: dict[str, Trajectory],
     summaries: dict[str, dict[str, dict[str, Any]]],
     root: str = "",
 ) -> None:
     """Logs rollouts keyed "cued/SEQ" or "uncued/SEQ" under `root`, each described by its
     summary (`summaries[kind][SEQ]`): what was requested, what was taken."""
-    from robotmaze.recording import rollout_log as recording
-
     for key, trajectory in trajectories.items():
         kind, name = key.split("/")
         summary = summaries[kind][name]
         recording.log_rollout(
-            rec, layout, trajectory, prefix="/".join(p for p in (root, key) if p),
+            rec,
+            layout,
+            trajectory,
+            prefix="/".join(p for p in (root, key) if p),
             description=f"# {kind} ESN, requested {name}\n\n"
             f"Requested `{summary['requested']}`, taken `{summary['decisions_taken']}`: "
-            f"accuracy {format_accuracy(summary['sequence_accuracy'])}, collisions "
+            f"accuracy {format_value(summary['sequence_accuracy'])}, collisions "
             f"{summary['collisions']}.",
-        )  # fmt: skip
+        )
 
 
-def write_recording(path: str, layout: Any, run: RunResult, results: dict[str, Any]) -> None:
+def _pair(run: RunResult, layout: MazeLayout, names: Sequence[str], title: str) -> Any:
+    """Side-by-side sequence views of the rollouts of `names` that were kept, or None."""
+    present = [n for n in names if n in run.trajectories]
+    if not present:
+        return None
+    return rrb.Horizontal(
+        *(recording.sequence_view(n, maze_size=layout.size, name=n) for n in present),
+        name=title,
+    )
+
+
+def write_recording(
+    path: str | os.PathLike, layout: MazeLayout, run: RunResult, results: dict[str, Any]
+) -> None:
     """`recordings/experiment2.rrd`: the paper's figure 7 (x and y over time for ABAB and a
     random sequence) beside the map with the cue band lit, the uncued control next to the
     cued ESN on AABB, and the results table, each in its own tab."""
-    import rerun as rr
-    import rerun.blueprint as rrb
-
-    from robotmaze.recording import rollout_log as recording
-
-    def pair(names: Sequence[str], title: str) -> rrb.Container | None:
-        present = [n for n in names if n in run.trajectories]
-        if not present:
-            return None
-        return rrb.Horizontal(
-            *(recording.sequence_view(n, maze_size=layout.size, name=n) for n in present),
-            name=title,
-        )
-
+    others = [f"cued/{n}" for n in results["sequences"] if n not in ("ABAB", RANDOM, "AABB")]
     tabs = [
-        pair(["cued/ABAB", f"cued/{RANDOM}"], "cued ESN: ABAB and random (figure 7)"),
-        pair(["cued/AABB", "uncued/AABB"], "AABB: cued ESN vs uncued control"),
-        pair(
-            [f"cued/{n}" for n in results["sequences"] if n not in ("ABAB", RANDOM, "AABB")],
-            "cued ESN: other sequences",
-        ),
+        _pair(run, layout, ["cued/ABAB", f"cued/{RANDOM}"], "cued ESN: ABAB and random (figure 7)"),
+        _pair(run, layout, ["cued/AABB", "uncued/AABB"], "AABB: cued ESN vs uncued control"),
+        _pair(run, layout, others, "cued ESN: other sequences"),
         rrb.TextDocumentView(name="results", origin="/results"),
     ]
     with recording.recording_file(
-        path,
+        str(path),
         recording.blueprint(*(t for t in tabs if t is not None)),
         recording_name="experiment 2",
     ) as rec:

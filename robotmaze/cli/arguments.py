@@ -1,0 +1,74 @@
+"""Argument types and argument groups shared by the sub-commands.
+
+Numbers are checked where they are parsed: a bad one is an argparse error (exit status 2,
+no traceback), the same for every command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+
+def _whole_number(text: str, low: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"expected a number >= {low}, got {value}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """A whole number >= 1 (runs, steps, workers)."""
+    return _whole_number(text, 1)
+
+
+def non_negative_int(text: str) -> int:
+    """A whole number >= 0 (0: skip that part)."""
+    return _whole_number(text, 0)
+
+
+def npz_path(text: str) -> Path:
+    """An output path ending in .npz."""
+    path = Path(text)
+    if path.suffix != ".npz":
+        raise argparse.ArgumentTypeError(f"must end in .npz, got {text!r}")
+    return path
+
+
+def add_world_arguments(p: argparse.ArgumentParser) -> None:
+    """The robot, the tutor walls' sequence, perturbations and the progress bar."""
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument(
+        "--sequence",
+        default="RL",
+        help="loops requested, repeated: L/R or A/B letters (A = L = top loop), or 'random' "
+        "for 64 random letters drawn from --seed; the tutor walls force them and, for a cued "
+        "ESN, the cues ask for them",
+    )
+    p.add_argument(
+        "--perturb",
+        help="robot perturbations, e.g. friction=0.5,mass=1.5,sensor_noise=0.02,"
+        "wheel_gain=0.9,sensor_angle_deg=3 (see robotmaze/variations.py)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_run_arguments(
+    p: argparse.ArgumentParser, *, runs: int, closed_loop_steps: int, runs_help: str | None = None
+) -> None:
+    """What every multi-run experiment takes: how many runs, of which length, on how many
+    worker processes (default: one per core), from which seed, on which robot."""
+    p.add_argument("--runs", type=positive_int, default=runs, help=runs_help)
+    p.add_argument("--steps", type=positive_int, default=50_000, help="tutor dataset length")
+    p.add_argument("--closed-loop-steps", type=positive_int, default=closed_loop_steps)
+    p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1)
+
+
+def add_output_arguments(p: argparse.ArgumentParser, name: str) -> None:
+    """--out results/NAME.json and --rrd recordings/NAME.rrd."""
+    p.add_argument("--out", type=Path, default=Path(f"results/{name}.json"))
+    p.add_argument("--rrd", type=Path, default=Path(f"recordings/{name}.rrd"))

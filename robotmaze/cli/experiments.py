@@ -1,0 +1,262 @@
+"""The experiment commands: `experiment1`, `experiment2`, `robustness` and `study`.
+
+Each parses its flags (those of the former `scripts/*.py`, which now call these), calls its
+library function in `robotmaze.experiments` and prints a short summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from robotmaze.cli.arguments import (
+    add_output_arguments,
+    add_run_arguments,
+    non_negative_int,
+    positive_int,
+)
+from robotmaze.experiments import experiment1, experiment2, robustness, robustness_report, study
+from robotmaze.experiments.reservoir_analysis import DEFAULT_STEPS as ANALYSIS_STEPS
+from robotmaze.experiments.summaries import format_value
+from robotmaze.learning.dataset import Dataset
+
+
+def _open_loop_line(results: dict[str, Any], runs: int) -> str:
+    ol = results["open_loop"]
+    return (
+        f"open loop over {runs} runs: NRMSE {ol['nrmse']['mean']:.4f} "
+        f"(var {ol['nrmse']['var']:.1e}), R2 {ol['r2']['mean']:.4f} (var {ol['r2']['var']:.1e})"
+    )
+
+
+def _seconds(results: dict[str, Any]) -> float:
+    """Tutor data and runs [s] (the analysis and the files aside)."""
+    return results["timings"]["generate_s"] + results["timings"]["runs_s"]
+
+
+def _cmd_experiment1(args: argparse.Namespace) -> int:
+    results = experiment1.experiment(
+        runs=args.runs,
+        steps=args.steps,
+        closed_loop_steps=args.closed_loop_steps,
+        workers=args.workers,
+        config=args.config,
+        robot=args.robot,
+        seed=args.seed,
+        data=args.data,
+        out=args.out,
+        rrd=args.rrd,
+        analysis_steps=args.analysis_steps,
+    )
+    cl = results["closed_loop"]
+    print(
+        f"{_open_loop_line(results, cl['runs'])}\n"
+        f"closed loop: {cl['alternating_runs']} of {cl['runs']} runs alternate for "
+        f"{args.closed_loop_steps} steps\n{args.out}  {args.rrd}  ({_seconds(results):.0f} s)"
+    )
+    return 0
+
+
+def _cmd_experiment2(args: argparse.Namespace) -> int:
+    results = experiment2.experiment(
+        runs=args.runs,
+        steps=args.steps,
+        closed_loop_steps=args.closed_loop_steps,
+        workers=args.workers,
+        sequences=args.sequences,
+        control_sequences=args.control_sequences,
+        config=args.config,
+        robot=args.robot,
+        seed=args.seed,
+        out=args.out,
+        rrd=args.rrd,
+    )
+    print(_open_loop_line(results, len(results["seeds"])))
+    for name, row in results["sequences"].items():
+        control = results["uncued_control"].get(name)
+        print(
+            f"{name:>18s}: cued accuracy {format_value(row['accuracy'])} "
+            f"({row['followed_runs']} of {row['runs']} runs follow)"
+            + (f"; uncued {format_value(control['accuracy'])}" if control else "")
+        )
+    print(f"{args.out}  {args.rrd}  ({_seconds(results):.0f} s)")
+    return 0
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    results = robustness_report.experiment(
+        robots=args.robots,
+        perturb=args.perturb,
+        sweep=args.sweep,
+        runs=args.runs,
+        steps=args.steps,
+        closed_loop_steps=args.closed_loop_steps,
+        config=args.config,
+        cued_config=args.cued_config,
+        cued_sequence=args.cued_sequence,
+        workers=args.workers,
+        out=args.out,
+        rrd=args.rrd,
+    )
+    print(robustness_report.markdown(results))
+    return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    size = study.SIZES[args.size]
+    overrides = {
+        "steps": args.steps,
+        "uncued_runs": args.runs,
+        "cued_runs": args.cued_runs,
+        "closed_loop_steps": args.closed_loop_steps,
+        "analysis_steps": args.analysis_steps,
+    }
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    if overrides:
+        size = dataclasses.replace(size, name="custom", **overrides)
+    report = study.run(
+        size,
+        seed=args.seed,
+        workers=args.workers,
+        robot=args.robot,
+        data=Dataset.load(args.data) if args.data else None,
+        cued_data=Dataset.load(args.cued_data) if args.cued_data else None,
+        uncued_config=args.uncued_config,
+        cued_config=args.cued_config,
+        out=args.out,
+        rrd=args.rrd,
+        figures_dir=args.figures,
+        progress=not args.quiet,
+    )
+    print()
+    for row in report["rows"]:
+        print(f"{row['result']}:\n  paper: {row['paper']}\n  ours:  {row['ours']}")
+    print(
+        f"\nreport: {args.out} and {Path(args.out).with_suffix('.md')}\n"
+        f"recording: {args.rrd}  (open with: rerun {args.rrd})"
+    )
+    return 0
+
+
+def _add_experiment1(sub: Any) -> None:
+    p = sub.add_parser(
+        "experiment1",
+        help="experiment 1, headless: tutor data, many ESNs, open- and closed-loop results",
+        description=experiment1.__doc__.split("\n\n")[0],
+    )
+    add_run_arguments(p, runs=50, closed_loop_steps=7_000)
+    p.add_argument(
+        "--config", default="uncued_physics", help="ESN preset or TOML file (default: tuned)"
+    )
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--seed", type=int, default=0, help="data seed and first ESN seed")
+    p.add_argument("--data", type=Path, help="use this dataset instead of generating one")
+    add_output_arguments(p, "experiment1")
+    p.add_argument(
+        "--analysis-steps",
+        type=non_negative_int,
+        default=ANALYSIS_STEPS,
+        help="closed-loop steps for the reservoir analysis of the best run (0: skip it)",
+    )
+    p.set_defaults(func=_cmd_experiment1)
+
+
+def _add_experiment2(sub: Any) -> None:
+    p = sub.add_parser(
+        "experiment2",
+        help="experiment 2, headless: cued ESNs follow requested sequences, uncued do not",
+        description=experiment2.__doc__.split("\n\n")[0],
+    )
+    add_run_arguments(p, runs=10, closed_loop_steps=7_000)
+    p.add_argument(
+        "--sequences",
+        nargs="+",
+        default=list(experiment2.DEFAULT_SEQUENCES),
+        help="requested sequences for the cued ESN (A/B or L/R letters, or 'random')",
+    )
+    p.add_argument(
+        "--control-sequences",
+        nargs="*",
+        default=list(experiment2.DEFAULT_CONTROL_SEQUENCES),
+        help="requested sequences for the uncued control (none: skip the control)",
+    )
+    p.add_argument("--config", default=experiment2.CUED_CONFIG, help="cued ESN preset or TOML file")
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--seed", type=int, default=0, help="data seed and first ESN seed")
+    add_output_arguments(p, "experiment2")
+    p.set_defaults(func=_cmd_experiment2)
+
+
+def _add_robustness(sub: Any) -> None:
+    p = sub.add_parser(
+        "robustness",
+        help="robustness: does the alternation survive another body, and does retraining "
+        "restore it?",
+        description=robustness.__doc__.split("\n\n")[0],
+    )
+    p.add_argument("--robots", nargs="*", default=robustness_report.default_robots())
+    p.add_argument("--perturb", nargs="*", default=list(robustness_report.DEFAULT_PERTURBATIONS))
+    p.add_argument("--sweep", default=robustness_report.DEFAULT_SWEEP)
+    add_run_arguments(p, runs=2, closed_loop_steps=4_000, runs_help="ESN seeds per condition")
+    p.add_argument("--config", default="uncued_physics")
+    p.add_argument("--cued-config", default="cued_physics")
+    p.add_argument(
+        "--cued-sequence", default="AABB", help="what the cued ESNs are asked for ('' : skip)"
+    )
+    add_output_arguments(p, "robustness")
+    p.set_defaults(func=_cmd_robustness)
+
+
+def _add_study(sub: Any) -> None:
+    p = sub.add_parser(
+        "study",
+        help="the whole study: tutor data, experiments 1 and 2, the reservoir analysis; "
+        "one report against the paper and one recording",
+    )
+    size = p.add_mutually_exclusive_group()
+    size.add_argument(
+        "--quick",
+        dest="size",
+        action="store_const",
+        const="quick",
+        help="4 uncued and 2 cued ESNs, a few minutes on 2 cores (the default)",
+    )
+    size.add_argument(
+        "--full",
+        dest="size",
+        action="store_const",
+        const="full",
+        help="the paper's 50 runs of each",
+    )
+    p.set_defaults(size="quick")
+    p.add_argument("--seed", type=int, default=0, help="decides every random choice")
+    p.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2)")
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--out", default="results/study.json", help="report JSON (and .md beside)")
+    p.add_argument("--rrd", default="recordings/study.rrd", help="recording path")
+    p.add_argument("--figures", default="results/study", help="folder for the PNG figures")
+    p.add_argument("--data", help="uncued tutor dataset .npz to use instead of generating")
+    p.add_argument("--cued-data", help="cued tutor dataset .npz to use instead of generating")
+    p.add_argument("--uncued-config", default="uncued_physics", help="uncued ESN preset or TOML")
+    p.add_argument("--cued-config", default="cued_physics", help="cued ESN preset or TOML")
+    p.add_argument("--steps", type=positive_int, help="override: tutor dataset length")
+    p.add_argument("--runs", type=positive_int, help="override: uncued ESN runs")
+    p.add_argument("--cued-runs", type=positive_int, help="override: cued ESN runs")
+    p.add_argument(
+        "--closed-loop-steps", type=positive_int, help="override: closed-loop steps per run"
+    )
+    p.add_argument(
+        "--analysis-steps", type=positive_int, help="override: steps of the reservoir analysis"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_study)
+
+
+def add_parsers(sub: Any) -> None:
+    """Adds experiment1, experiment2, robustness and study to the sub-command parsers."""
+    _add_experiment1(sub)
+    _add_experiment2(sub)
+    _add_robustness(sub)
+    _add_study(sub)

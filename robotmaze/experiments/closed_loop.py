@@ -1,0 +1,121 @@
+"""A trained ESN driving alone, and the sequences of loops it is asked for.
+
+`drive` runs one closed loop (no tutor walls) from where training ended; `follow` asks one
+model for several sequences, each from the same checkpoint. Experiment 1, experiment 2, the
+robustness table and the study all drive through these two functions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from robotmaze.control import rollout
+from robotmaze.control.esn_policy import esn_closed_loop
+from robotmaze.experiments.summaries import follows
+from robotmaze.reservoir.network import Esn
+from robotmaze.world.itinerary import LEFT, RANDOM, parse_sequence, random_sequence
+from robotmaze.world.trajectory import Trajectory
+
+# SeedSequence stream keys: the training sequence and the test sequences come from
+# different streams of the same seed, so a test sequence is never the training one.
+_TRAINING_STREAM, _TEST_STREAM = 1, 2
+
+
+def training_sequence(seed: int) -> str:
+    """The random loop sequence the tutor walls force in the cued dataset of `seed`."""
+    return random_sequence(np.random.SeedSequence([seed, _TRAINING_STREAM]))
+
+
+def requested_sequence(name: str, run_seed: int) -> str:
+    """The L/R letters a sequence name stands for: the letters themselves, or for
+    "random" a fresh random sequence drawn from the run's seed."""
+    if name.strip().lower() == RANDOM:
+        return random_sequence(np.random.SeedSequence([run_seed, _TEST_STREAM]))
+    return parse_sequence(name)
+
+
+def check_sequences(names: Sequence[str]) -> list[str]:
+    """The names, validated (letters L/R/A/B, or "random"), duplicates removed.
+
+    Raises:
+      UsageError: on an invalid sequence string.
+    """
+    unique = list(dict.fromkeys(names))
+    for name in unique:
+        requested_sequence(name, 0)
+    return unique
+
+
+def requested_series(trajectory: Trajectory, sequence: str) -> np.ndarray:
+    """(T,) the requested letter at every step as +1 (L, top) or -1 (R, bottom)."""
+    letters = np.array([1.0 if c == LEFT else -1.0 for c in sequence])
+    decided = np.zeros(trajectory.steps, np.int64)
+    for event in trajectory.events:
+        if event.kind == "decision":
+            decided[event.step + 1 :] += 1
+    return letters[decided % len(letters)]
+
+
+def drive(
+    model: Esn,
+    start: Sequence[float],
+    steps: int,
+    *,
+    robot: str | None = None,
+    perturb: str | None = None,
+    seed: int = 0,
+    sequence: str = "RL",
+) -> tuple[dict[str, Any], Trajectory]:
+    """Lets a trained ESN drive alone (no tutor walls) from `start`; returns the summary
+    (with "alternates": no failure at all) and the rollout. The ESN's state moves on.
+
+    `sequence` is the requested loops: a cued ESN sees them as cues, and the summary's
+    `requested` and `sequence_accuracy` score every ESN against them.
+    """
+    env, policy = esn_closed_loop(
+        model, robot, start=start, seed=seed, sequence=sequence, perturb=perturb
+    )
+    log = rollout.run(env, policy, steps, progress=False)
+    log.series["esn/heading"] = log.heading_command.copy()
+    summary = rollout.summarize(env, log, seed=seed)
+    summary["alternates"] = summary["first_failure_step"] is None
+    return summary, log
+
+
+def follow(
+    model: Esn,
+    start: Sequence[float],
+    names: Sequence[str],
+    seed: int,
+    steps: int,
+    *,
+    robot: str | None = None,
+    perturb: str | None = None,
+    keep: bool = False,
+    prefix: str = "",
+) -> tuple[dict[str, dict[str, Any]], dict[str, Trajectory]]:
+    """Drives `model` once per requested sequence, each from the same checkpoint
+    (independent runs), and puts it back there.
+
+    Returns:
+      name -> the closed loop's summary (with "follows", see `summaries.follows`), and with
+      `keep` "PREFIX/name" -> its rollout (with the requested letter as a series).
+    """
+    checkpoint = model.checkpoint()
+    summaries, trajectories = {}, {}
+    for name in names:
+        model.restore(checkpoint)
+        sequence = requested_sequence(name, seed)
+        summary, log = drive(
+            model, start, steps, robot=robot, perturb=perturb, seed=seed, sequence=sequence
+        )
+        summary["follows"] = follows(summary)
+        summaries[name] = summary
+        if keep:
+            log.series["requested"] = requested_series(log, sequence)
+            trajectories[f"{prefix}/{name}"] = log
+    model.restore(checkpoint)
+    return summaries, trajectories

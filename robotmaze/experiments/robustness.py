@@ -1,0 +1,367 @@
+"""Robustness: does the alternation survive another body, and does retraining restore it?
+
+Conditions (`conditions`): every robot file given, unperturbed; every perturbation spec on
+the reference robot; every value of a sweep axis on the reference robot. For each
+(`run_condition`, in a worker process):
+
+- tutor: does the tutor itself (with tutor walls, on this body) alternate without collision?
+- transfer: ESNs trained on the reference robot's tutor data drive this body;
+- retrain: ESNs trained on this body's own tutor data drive it.
+
+The same for cued ESNs (experiment 2): trained on the reference robot's cued data (transfer)
+or on this body's (retrain), asked for one sequence (AABB by default).
+
+`run` measures it all and `report` is the results JSON (a list of conditions, keys of
+`ConditionResult.to_dict`); `robustness_report` writes the files of `robotmaze robustness`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robotmaze.control import rollout
+from robotmaze.control.tutor import BraitenbergTutor
+from robotmaze.experiments import runs as jobs
+from robotmaze.experiments.closed_loop import drive, training_sequence
+from robotmaze.experiments.summaries import follows
+from robotmaze.learning import dataset
+from robotmaze.learning.dataset import Dataset
+from robotmaze.learning.training import train
+from robotmaze.reservoir.config import EsnConfig
+from robotmaze.reservoir.network import Esn
+from robotmaze.world.maze import MazeLayout
+from robotmaze.world.task import CONTROL_TIMESTEP_S, load
+from robotmaze.world.trajectory import Trajectory
+
+KINDS = ("transfer", "retrain")  # ESNs trained on the reference robot, or on this body.
+DATA_SEED = 0  # Every tutor dataset of the table (the ESN seeds are 0 .. runs - 1).
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One body: a robot file (None: the reference) with perturbations (None: none).
+
+    Attributes:
+      sweep: (axis, value) when the condition is a point of the sweep.
+    """
+
+    name: str
+    robot: str | None = None
+    perturb: str | None = None
+    sweep: tuple[str, float] | None = None
+
+    @property
+    def is_reference(self) -> bool:
+        """The reference robot unperturbed: its data are the reference data."""
+        return self.robot is None and self.perturb is None
+
+
+def conditions(robots: Sequence[str], perturbs: Sequence[str], sweep: str) -> list[Condition]:
+    """The robots unperturbed, then each perturbation, then each value of the sweep
+    ("axis=v1,v2,..."; empty for none)."""
+    found = [Condition(name=Path(r).stem, robot=r) for r in robots]
+    found += [Condition(name=f"reference {spec}", perturb=spec) for spec in perturbs]
+    if sweep:
+        axis, _, values = sweep.partition("=")
+        found += [
+            Condition(name=f"{axis}={v}", perturb=f"{axis}={v}", sweep=(axis, float(v)))
+            for v in values.split(",")
+        ]
+    return found
+
+
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """What every condition shares.
+
+    Attributes:
+      config, cued_config: the uncued and cued ESN configs (cued None: no cued ESNs).
+      steps: length of every tutor dataset [control steps].
+      closed_loop_steps: of the tutor check and of every ESN's closed loop.
+      cued_sequence: what the cued ESNs are asked for (L/R or A/B letters).
+      training_sequence: the loops the tutor walls force in the cued datasets.
+      seeds: the ESN seeds of each kind.
+    """
+
+    config: EsnConfig
+    cued_config: EsnConfig | None
+    steps: int
+    closed_loop_steps: int
+    cued_sequence: str
+    training_sequence: str
+    seeds: tuple[int, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceModel:
+    """An ESN trained on the reference robot's data, saved for the transfer runs."""
+
+    seed: int
+    path: str
+
+
+@dataclasses.dataclass
+class CuedResult:
+    """The cued ESNs on one body: per kind, each seed's closed-loop summary."""
+
+    sequence: str
+    summaries: dict[str, list[dict[str, Any]]]
+
+    def followed_runs(self, kind: str) -> int:
+        """Runs of `kind` that followed the sequence (`summaries.follows`)."""
+        return sum(follows(s) for s in self.summaries[kind])
+
+    def accuracy(self, kind: str) -> float:
+        """Mean sequence accuracy over the runs of `kind` (a run without decision: 0)."""
+        return float(np.mean([s["sequence_accuracy"] or 0.0 for s in self.summaries[kind]]))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON entry `cued_sequence_accuracy` of a condition."""
+        per = self.summaries
+        return {
+            "sequence": self.sequence,
+            **{kind: self.accuracy(kind) for kind in KINDS},
+            "per_run": {k: [s["sequence_accuracy"] for s in per[k]] for k in KINDS},
+            "followed_runs": {k: self.followed_runs(k) for k in KINDS},
+            "collisions": {k: [s["collisions"] for s in per[k]] for k in KINDS},
+            "decisions": {k: [s["decisions_taken"] for s in per[k]] for k in KINDS},
+        }
+
+
+@dataclasses.dataclass
+class ConditionResult:
+    """Everything measured on one body.
+
+    Attributes:
+      tutor: the tutor's rollout summary (tutor walls on).
+      tutor_data_collisions: collisions in this body's own tutor dataset.
+      nrmse_retrained: open-loop NRMSE of each retrained ESN.
+      summaries: per kind, each uncued seed's closed-loop summary.
+      cued: the cued ESNs' results (None without them).
+      logs: the first seed's rollout of each kind, for the recording.
+    """
+
+    condition: Condition
+    tutor: dict[str, Any]
+    tutor_data_collisions: int
+    nrmse_retrained: list[float]
+    summaries: dict[str, list[dict[str, Any]]]
+    closed_loop_steps: int
+    cued: CuedResult | None
+    logs: dict[str, Trajectory]
+    layout: MazeLayout
+
+    @property
+    def tutor_alternates(self) -> bool:
+        """The tutor alternates on this body without a collision."""
+        return bool(self.tutor["alternation_accuracy"] == 1.0 and self.tutor["collisions"] == 0)
+
+    @property
+    def runs(self) -> int:
+        return len(self.summaries["transfer"])
+
+    @property
+    def open_loop_nrmse(self) -> float:
+        """Mean open-loop NRMSE of the retrained ESNs."""
+        return float(np.mean(self.nrmse_retrained))
+
+    def alternating_runs(self, kind: str) -> int:
+        """Runs of `kind` with no failure at all."""
+        return sum(s["alternates"] for s in self.summaries[kind])
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON entry of the condition (the keys `results/robustness.json` keeps)."""
+        c, per = self.condition, self.summaries
+        return {
+            "condition": c.name,
+            "robot": c.robot or "reference",
+            "perturb": c.perturb,
+            "sweep": c.sweep,
+            "tutor_alternates": self.tutor_alternates,
+            "tutor_collisions": self.tutor["collisions"],
+            "tutor_data_collisions": self.tutor_data_collisions,
+            "open_loop_nrmse_retrained": self.open_loop_nrmse,
+            **{f"{k}_alternating_runs": self.alternating_runs(k) for k in KINDS},
+            **{f"{k}_collisions": [s["collisions"] for s in per[k]] for k in KINDS},
+            **{f"{k}_decisions": [s["decisions"] for s in per[k]] for k in KINDS},
+            "runs": self.runs,
+            "closed_loop_steps": self.closed_loop_steps,
+            "cued_sequence_accuracy": None if self.cued is None else self.cued.to_dict(),
+        }
+
+
+def train_reference(data: Dataset, config: EsnConfig, seed: int, path: str) -> ReferenceModel:
+    """Trains an ESN on the reference robot's data and saves it to `path`."""
+    model, result = train(data, config, seed)
+    model.save(path, extra=result["extra"])
+    return ReferenceModel(seed=seed, path=path)
+
+
+def _own_data(condition: Condition, reference: Dataset, setup: Setup, sequence: str) -> Dataset:
+    """This body's tutor dataset (the reference data for the reference body)."""
+    if condition.is_reference:
+        return reference
+    data, _ = dataset.generate(
+        condition.robot,
+        sequence=sequence,
+        steps=setup.steps,
+        seed=DATA_SEED,
+        perturb=condition.perturb,
+        progress=False,
+    )
+    return data
+
+
+def _drive_kinds(
+    condition: Condition,
+    models: Sequence[ReferenceModel],
+    own_data: Dataset,
+    config: EsnConfig,
+    steps: int,
+    sequence: str,
+) -> tuple[dict[str, list[dict[str, Any]]], list[float], dict[str, Trajectory]]:
+    """Each seed's transfer ESN (loaded) and retrained ESN drive this body.
+
+    Returns:
+      Per kind the closed-loop summaries, the retrained ESNs' open-loop NRMSE, and the
+      first seed's rollout of each kind.
+    """
+    summaries: dict[str, list[dict[str, Any]]] = {kind: [] for kind in KINDS}
+    nrmse, logs = [], {}
+    place = {"robot": condition.robot, "perturb": condition.perturb, "sequence": sequence}
+    for reference in models:
+        transfer = Esn.load(reference.path)
+        retrained, result = train(own_data, config, reference.seed)
+        nrmse.append(result["metrics"]["nrmse"])
+        starts = {
+            "transfer": (transfer, transfer.metadata["extra"]["closed_loop_start"]),
+            "retrain": (retrained, result["extra"]["closed_loop_start"]),
+        }
+        for kind, (model, start) in starts.items():
+            summary, log = drive(model, start, steps, seed=reference.seed, **place)
+            summaries[kind].append(summary)
+            logs.setdefault(kind, log)
+    return summaries, nrmse, logs
+
+
+def run_condition(
+    condition: Condition,
+    setup: Setup,
+    models: dict[str, list[ReferenceModel]],
+    reference: dict[str, Dataset],
+) -> ConditionResult:
+    """Tutor check, transfer and retrain (uncued, then cued) for one body."""
+    env = load(
+        condition.robot, tutor_walls=True, time_limit=float("inf"), perturb=condition.perturb
+    )
+    tutor = BraitenbergTutor(env.task.robot, CONTROL_TIMESTEP_S)
+    tutor_summary = rollout.summarize(
+        env, rollout.run(env, tutor, setup.closed_loop_steps, progress=False)
+    )
+    own_data = _own_data(condition, reference["uncued"], setup, "RL")
+    summaries, nrmse, logs = _drive_kinds(
+        condition, models["uncued"], own_data, setup.config, setup.closed_loop_steps, "RL"
+    )
+    cued = None
+    if setup.cued_config is not None:
+        cued_data = _own_data(condition, reference["cued"], setup, setup.training_sequence)
+        cued_summaries, _, _ = _drive_kinds(
+            condition,
+            models["cued"],
+            cued_data,
+            setup.cued_config,
+            setup.closed_loop_steps,
+            setup.cued_sequence,
+        )
+        cued = CuedResult(sequence=setup.cued_sequence, summaries=cued_summaries)
+    return ConditionResult(
+        condition=condition,
+        tutor=tutor_summary,
+        tutor_data_collisions=own_data.metadata["collisions"],
+        nrmse_retrained=nrmse,
+        summaries=summaries,
+        closed_loop_steps=setup.closed_loop_steps,
+        cued=cued,
+        logs=logs,
+        layout=env.task.layout,
+    )
+
+
+def run(
+    chosen: Sequence[Condition], setup: Setup, *, workers: int, progress: bool = True
+) -> list[ConditionResult]:
+    """The reference datasets and ESNs, then every condition, in worker processes."""
+    sequences = {"uncued": "RL"}
+    configs = {"uncued": setup.config}
+    if setup.cued_config is not None:
+        sequences["cued"], configs["cued"] = setup.training_sequence, setup.cued_config
+    made = jobs.generate_datasets(
+        None, list(sequences.values()), steps=setup.steps, seed=DATA_SEED, workers=workers
+    )
+    reference = dict(zip(sequences, made, strict=True))
+    with tempfile.TemporaryDirectory(prefix="robotmaze-robustness-") as folder:
+        # The transfer ESNs are trained once, on the reference robot, and shared as files.
+        calls = [
+            functools.partial(
+                train_reference,
+                reference[kind],
+                configs[kind],
+                seed,
+                str(Path(folder) / f"reference_{kind}_{seed}.npz"),
+            )
+            for kind in sequences
+            for seed in setup.seeds
+        ]
+        trained = jobs.run_jobs(
+            calls, workers=workers, description="reference ESNs", unit="ESN", progress=progress
+        )
+        per_kind = len(setup.seeds)
+        models = {
+            kind: trained[i * per_kind : (i + 1) * per_kind] for i, kind in enumerate(sequences)
+        }
+        calls = [functools.partial(run_condition, c, setup, models, reference) for c in chosen]
+        return jobs.run_jobs(
+            calls,
+            workers=workers,
+            description="conditions",
+            unit="condition",
+            progress=progress,
+        )
+
+
+def report(results: Sequence[ConditionResult], setup: Setup, seconds: float) -> dict[str, Any]:
+    """The results JSON."""
+    return {
+        "conditions": [r.to_dict() for r in results],
+        "config": setup.config.to_dict(),
+        "seeds": list(setup.seeds),
+        "seconds": seconds,
+    }
+
+
+def setup_for(
+    config: EsnConfig,
+    cued_config: EsnConfig | None,
+    *,
+    runs: int,
+    steps: int,
+    closed_loop_steps: int,
+    cued_sequence: str,
+) -> Setup:
+    """The shared setup: seeds 0 .. runs - 1, the cued training sequence of seed 0."""
+    return Setup(
+        config=config,
+        cued_config=cued_config,
+        steps=steps,
+        closed_loop_steps=closed_loop_steps,
+        cued_sequence=cued_sequence,
+        training_sequence=training_sequence(DATA_SEED),
+        seeds=tuple(range(runs)),
+    )

@@ -1,0 +1,125 @@
+"""`recordings/study.rrd`: one tab per experiment and one for the report.
+
+Experiment 1: the best uncued run's closed loop (the map with robot and rays, the sensors),
+its open loop against the tutor, the PCA cloud with the live state, the decoding.
+Experiment 2: each requested sequence (the map with the cue band, x and y, requested
+against taken), the cued ESN's and the uncued control's.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from robotmaze.analysis.report import Analysis
+from robotmaze.experiments import experiment1, experiment2
+from robotmaze.learning.dataset import Dataset
+from robotmaze.recording import rollout_log as recording
+from robotmaze.recording.analysis_log import TRUTH_COLOR, decoding_view, log_analysis, pca_view
+from robotmaze.world.itinerary import RANDOM
+
+EXPERIMENT2_SHOWN = (f"cued/{RANDOM}", "cued/AABB", "uncued/AABB")  # The first tab's order.
+
+
+def write_recording(
+    path: str | os.PathLike,
+    found: Analysis,
+    best: experiment1.RunResult,
+    best_cued: experiment2.RunResult,
+    data: Dataset,
+    report: dict[str, Any],
+    markdown: str,
+) -> None:
+    """Writes the study's recording (see `study_blueprint`); `markdown` is the report."""
+    layout = found.layout
+    projection = np.asarray(found.pca_result["projection"])
+    cloud = (projection.min(axis=0), projection.max(axis=0))
+    trajectories = {**best_cued.trajectories, **best.control_trajectories}
+    with recording.recording_file(
+        path, study_blueprint(layout.size, cloud, sorted(trajectories)), recording_name="study"
+    ) as rec:
+        log_analysis(rec, found, prefix="experiment1")
+        # On `step` from 0, beside the closed loop (step 0 = the first held-out step).
+        train_steps = report["experiment1"]["config"]["train_steps"]
+        time_column = [
+            rr.TimeColumn(recording.TIMELINE, sequence=np.arange(data.steps - train_steps))
+        ]
+        for name, values, color in (
+            ("tutor", data.target[train_steps:], TRUTH_COLOR),
+            ("ESN", best.predictions, recording.COMMAND_COLOR),
+        ):
+            entity = f"experiment1/open_loop/{name}"
+            rec.log(entity, rr.SeriesLines(names=name, colors=color), static=True, strict=True)
+            rec.send_columns(entity, time_column, rr.Scalars.columns(scalars=values), strict=True)
+        experiment2.log_runs(
+            rec,
+            layout,
+            trajectories,
+            {"cued": best_cued.cued, "uncued": best.control},
+            root="experiment2",
+        )
+        rec.log(
+            "results",
+            rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN),
+            static=True,
+            strict=True,
+        )
+
+
+def _sequences_tab(maze_size: tuple[float, float], rollouts: Sequence[str], name: str) -> Any:
+    return rrb.Horizontal(
+        *(
+            recording.sequence_view(
+                f"experiment2/{p}", maze_size=maze_size, name=p.replace("/", " ESN, ")
+            )
+            for p in rollouts
+        ),
+        name=name,
+    )
+
+
+def study_blueprint(
+    maze_size: tuple[float, float],
+    cloud: tuple[np.ndarray, np.ndarray],
+    rollouts: Sequence[str],
+) -> Any:
+    """Tabs: experiment 1 (the map with robot and rays, the sensors, the ESN against the
+    tutor, the PCA cloud with the live state, the decoding), experiment 2 (each requested
+    sequence: the map with the cue band, x and y, requested against taken), the report."""
+    exp1 = rrb.Horizontal(
+        rrb.Vertical(
+            recording.map_view("experiment1/run", maze_size=maze_size, name="uncued ESN alone"),
+            rrb.TimeSeriesView(name="sensors", origin="/experiment1/run/sensors"),
+            row_shares=[3, 1],
+        ),
+        rrb.Vertical(
+            pca_view(cloud, "experiment1"),
+            rrb.TimeSeriesView(
+                name="open loop on held-out tutor data: ESN vs tutor heading [rad]",
+                origin="/experiment1/open_loop",
+            ),
+            row_shares=[3, 1],
+        ),
+        rrb.Vertical(
+            decoding_view("states", "experiment1"),
+            decoding_view("sensors", "experiment1"),
+        ),
+        column_shares=[2, 3, 2],
+        name="experiment 1: memory without cues",
+    )
+    shown = [p for p in EXPERIMENT2_SHOWN if p in rollouts]
+    others = [p for p in rollouts if p not in shown]
+    tabs = [
+        exp1,
+        _sequences_tab(maze_size, shown, "experiment 2: cues make it explicit"),
+        rrb.TextDocumentView(name="report", origin="/results"),
+    ]
+    if others:
+        tabs.append(_sequences_tab(maze_size, others, "experiment 2: more sequences"))
+    tabs.append(recording.rollout_view("experiment1/run", maze_size=maze_size, name="rollout"))
+    return recording.blueprint(*tabs)

@@ -1,0 +1,175 @@
+"""The study's report against the paper: one row per result of the paper's table, with the
+paper's claim (`paper.ROWS`), ours, and what differs and why we think so; and its markdown.
+
+Each note is conditional on the measurements: it says what was measured and gives our
+reading of it only when the numbers call for it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from robotmaze.experiments import paper
+from robotmaze.experiments.summaries import format_value, mean_of_scored
+from robotmaze.world.itinerary import RANDOM
+
+SENSOR_MEMORY_ACCURACY = 0.7  # Decoding from the sensors above this: the body remembers.
+SEPARABLE_ACCURACY = 0.95  # PC1-PC2 linear accuracy from which sub-attractors separate.
+
+
+def rows(report: dict[str, Any]) -> list[dict[str, str]]:
+    """Every row of the paper's results table: the paper's claim, ours, and the difference."""
+    e1, a, e2 = report["experiment1"], report["analysis"], report["experiment2"]
+    found = {
+        "open_loop_uncued": _open_loop_uncued(e1),
+        "open_loop_cued": _open_loop_cued(e2),
+        "closed_loop_uncued": _closed_loop_uncued(e1),
+        "decoding_states": _decoding_states(a),
+        "decoding_sensors": _decoding_sensors(a),
+        "pca": _pca(a),
+        "closed_loop_cued": _closed_loop_cued(e2),
+    }
+    return [
+        {
+            "key": key,
+            "result": paper.ROWS[key].title,
+            "paper": paper.ROWS[key].claim,
+            "ours": ours,
+            "note": note,
+        }
+        for key, (ours, note) in found.items()
+    ]
+
+
+def _open_loop_uncued(e1: dict[str, Any]) -> tuple[str, str]:
+    ol = e1["open_loop"]
+    return (
+        f"NRMSE {ol['nrmse']['mean']:.4f} (var {ol['nrmse']['var']:.1e}), R2 "
+        f"{ol['r2']['mean']:.4f} (var {ol['r2']['var']:.1e}), {e1['closed_loop']['runs']} "
+        f"run(s); NRMSE/std {ol['nrmse_std']['mean']:.4f}",
+        "NRMSE is RMSE / (max - min) as in the reference code. Another ESN: "
+        "`uncued_physics` (the authors' code values, 1400 units, 45,000 training steps). "
+        "The paper's table fits worse on physics data and does not close the loop "
+        "(README, experiment 1).",
+    )
+
+
+def _open_loop_cued(e2: dict[str, Any]) -> tuple[str, str]:
+    ol = e2["open_loop"]
+    return (
+        f"NRMSE {ol['nrmse']['mean']:.4f} (var {ol['nrmse']['var']:.1e}), R2 "
+        f"{ol['r2']['mean']:.4f} (var {ol['r2']['var']:.1e}), {len(e2['seeds'])} run(s); "
+        f"heading RMSE {ol['heading_rmse_rad']['mean']:.3f} rad",
+        f"Measured on {ol['measured_on']}, not on the unwrapped heading: the cued "
+        "training sequence has repeats, and each repeated loop winds the unwrapped "
+        "heading by 2 pi, which no input reveals. `cued_physics` therefore outputs "
+        "(cos, sin); the numbers are not directly comparable.",
+    )
+
+
+def _closed_loop_uncued(e1: dict[str, Any]) -> tuple[str, str]:
+    cl = e1["closed_loop"]
+    kinds = [k for k in cl["first_failure_kind"] if k]
+    failures = ", ".join(f"{kinds.count(k)} {k}" for k in sorted(set(kinds))) or "none"
+    return (
+        f"{cl['alternating_runs']} of {cl['runs']} run(s) alternate for {cl['steps']} steps "
+        "with no collision; a decision every "
+        f"{format_value(cl['median_steps_between_decisions'], 0)} steps (median)",
+        f"First failures: {failures}. Our robot touches walls physically; the authors' "
+        "2D bot is clamped at walls, so its 'no collision' is not the same test."
+        if kinds
+        else "Every run alternates without a collision, as in the paper.",
+    )
+
+
+def _decoding_states(a: dict[str, Any]) -> tuple[str, str]:
+    dec = a["decoding"]
+    return (
+        f"SVM {format_value(dec['svm_states'], 2)}, KNN {format_value(dec['knn_states'], 2)}",
+        f"{dec['samples']} stem states of the best run's closed loop (seed {a['seed']}), "
+        f"{dec['loops']} loops, whole loops held out ({dec['folds']}-fold GroupKFold).",
+    )
+
+
+def _decoding_sensors(a: dict[str, Any]) -> tuple[str, str]:
+    dec = a["decoding"]
+    offset = dec["stem_path"]["y_offset_m"][0]
+    remembers = max(dec["svm_sensors"], dec["knn_sensors"]) > SENSOR_MEMORY_ACCURACY
+    return (
+        f"SVM {format_value(dec['svm_sensors'], 2)}, KNN {format_value(dec['knn_sensors'], 2)}",
+        (
+            "Well above the paper's: in physics the stem path depends on the loop just "
+            f"finished (L-bound passes run {100 * offset:+.1f} cm from R-bound ones at "
+            f"x = {dec['stem_path']['x_m'][0]} m), so the body carries part of the memory."
+        )
+        if offset is not None and remembers
+        else "Near the paper's: the sensors alone tell little about the next decision.",
+    )
+
+
+def _pca(a: dict[str, Any]) -> tuple[str, str]:
+    sep = a["pca"]["separability"]
+    return (
+        "explained variance PC1-PC3 "
+        + ", ".join(f"{v:.2f}" for v in a["pca"]["explained_variance"][:3])
+        + f"; PC1-PC2 linear separability {sep['pc12_linear_accuracy']:.3f}; stem "
+        f"distance between / within {format_value(sep['stem_distance'], 1)}",
+        (
+            "Two linearly separable sub-attractors, as in the paper."
+            if sep["pc12_linear_accuracy"] >= SEPARABLE_ACCURACY
+            else "The two sub-attractors overlap in PC1-PC2."
+        )
+        + f" {a['steps']} closed-loop steps ({len(a['closed_loop']['decisions'])} loops).",
+    )
+
+
+def _closed_loop_cued(e2: dict[str, Any]) -> tuple[str, str]:
+    sequences, control = e2["sequences"], e2["uncued_control"]
+    all_followed = all(s["accuracy"] == 1.0 for s in sequences.values())
+    alternation = mean_of_scored(a for s in control.values() for a in s["alternation_accuracy"])
+    return (
+        "; ".join(
+            f"{name} {format_value(s['accuracy'])} ({s['followed_runs']}/{s['runs']} runs)"
+            for name, s in sequences.items()
+        )
+        + "; uncued control: "
+        + "; ".join(f"{name} {format_value(s['accuracy'])}" for name, s in control.items()),
+        (
+            "Every requested sequence followed"
+            if all_followed
+            else "Not every sequence followed in every run"
+        )
+        + f", {e2['steps']} steps per run; `{RANDOM}` is a fresh sequence per run. "
+        + "The uncued ESN, blind to the cues, does not follow them: "
+        + (
+            "it keeps alternating whatever is requested."
+            if alternation == 1.0
+            else f"{format_value(alternation, 2)} of its consecutive decisions alternate "
+            "(a run that fails stops alternating too)."
+        ),
+    )
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """`results/study.md`: the paper's results table with ours beside it."""
+    size = report["size"]
+    lines = [
+        "# robotmaze study: the paper's results and ours",
+        "",
+        f"Size `{size['name']}`: {size['uncued_runs']} uncued and {size['cued_runs']} cued "
+        f"ESNs, {size['steps']}-step tutor datasets, {size['closed_loop_steps']} closed-loop "
+        f"steps per run, seed {report['seed']}. MuJoCo physics, the reference robot.",
+        "",
+        "| result | paper | ours | what differs, and why we think so |",
+        "|---|---|---|---|",
+        *(f"| {r['result']} | {r['paper']} | {r['ours']} | {r['note']} |" for r in report["rows"]),
+        "",
+    ]
+    timings = report.get("timings")
+    if timings:
+        lines.append(
+            "Timings: "
+            + ", ".join(f"{k.removesuffix('_s')} {v:.0f} s" for k, v in timings.items())
+            + "."
+        )
+    return "\n".join(lines) + "\n"

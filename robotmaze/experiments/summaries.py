@@ -1,0 +1,66 @@
+"""Small summaries shared by the experiments: mean and variance over runs, numbers for tables,
+whether a run follows its requested sequence, and which runs keep their rollouts."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any, Protocol, TypeVar
+
+import numpy as np
+
+R = TypeVar("R")
+
+
+def mean_var(values: Iterable[float]) -> dict[str, float]:
+    """{"mean", "var"} of the values (population variance, as the paper's tables)."""
+    array = np.asarray(list(values), dtype=float)
+    return {"mean": float(array.mean()), "var": float(array.var())}
+
+
+def mean_of_scored(values: Iterable[float | None]) -> float | None:
+    """The mean of the values that exist (None: no decision, so no accuracy), or None."""
+    scored = [v for v in values if v is not None]
+    return float(np.mean(scored)) if scored else None
+
+
+def format_value(value: float | None, digits: int = 3) -> str:
+    """A number for a table (`digits` decimals), or '-' when there is none (for an accuracy:
+    no decision was taken)."""
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def follows(summary: Mapping[str, Any]) -> bool:
+    """Whether a closed loop followed its requested sequence: every decision took the
+    requested loop, with no collision and no off-course move."""
+    return bool(
+        summary["sequence_accuracy"] == 1.0
+        and summary["collisions"] == 0
+        and summary["off_course"] == 0
+    )
+
+
+class _Timed(Protocol):
+    timings: dict[str, float]
+
+
+def mean_timings(runs: Sequence[_Timed]) -> dict[str, float]:
+    """Each timing key of the runs, averaged over them [s]."""
+    return {key: float(np.mean([r.timings[key] for r in runs])) for key in runs[0].timings}
+
+
+def keep_best(
+    runs: Sequence[R],
+    score: Callable[[R], Any],
+    forget: Callable[[R], None],
+    *,
+    worst_too: bool = False,
+) -> R:
+    """Forgets (`forget`: drops its rollouts) every run but the best by `score` (and with
+    `worst_too` the worst), so that only what a recording shows stays in memory; returns
+    the best. Called after each completed run and once more at the end."""
+    best = max(runs, key=score)
+    worst = min(runs, key=score) if worst_too else best
+    for run in runs:
+        if run is not best and run is not worst:
+            forget(run)
+    return best
