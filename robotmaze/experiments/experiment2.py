@@ -30,13 +30,7 @@ import rerun.blueprint as rrb
 from robotmaze.errors import UsageError
 from robotmaze.experiments import paper
 from robotmaze.experiments import runs as jobs
-from robotmaze.experiments.closed_loop import (
-    check_sequences,
-    follow,
-    requested_sequence,
-    requested_series,
-    training_sequence,
-)
+from robotmaze.experiments.closed_loop import check_sequences, follow, training_sequence
 from robotmaze.experiments.summaries import (
     format_value,
     keep_best,
@@ -54,13 +48,6 @@ from robotmaze.world.maze import MazeLayout
 from robotmaze.world.robot import NUM_RANGEFINDERS
 from robotmaze.world.task import load
 from robotmaze.world.trajectory import Trajectory
-
-__all__ = [  # With the sequence helpers of `closed_loop`, which experiment 2 is about.
-    "check_sequences",
-    "requested_sequence",
-    "requested_series",
-    "training_sequence",
-]
 
 DEFAULT_SEQUENCES = (*paper.SEQUENCES, RANDOM)
 DEFAULT_CONTROL_SEQUENCES = ("AABB", RANDOM)
