@@ -50,9 +50,9 @@ def tutor_data_50k():
 def physics_model_path(tutor_data_50k, tmp_path_factory):
     """A model file (`uncued_physics`, seed 0) that alternates in closed loop."""
     from robotmaze.learning import training
-    from robotmaze.reservoir import esn
+    from robotmaze.reservoir.config import load_config
 
-    model, result = training.train(tutor_data_50k, esn.load_config("uncued_physics"), 0)
+    model, result = training.train(tutor_data_50k, load_config("uncued_physics"), 0)
     path = tmp_path_factory.mktemp("model") / "model.npz"
     model.save(path, extra=result["extra"])
     return path
@@ -74,9 +74,9 @@ def cued_data_50k():
 def cued_model_path(cued_data_50k, tmp_path_factory):
     """A cued model file (`cued_physics`, seed 0): about 20 s to train."""
     from robotmaze.learning import training
-    from robotmaze.reservoir import esn
+    from robotmaze.reservoir.config import load_config
 
-    model, result = training.train(cued_data_50k, esn.load_config("cued_physics"), 0)
+    model, result = training.train(cued_data_50k, load_config("cued_physics"), 0)
     path = tmp_path_factory.mktemp("cued_model") / "cued.npz"
     model.save(path, extra=result["extra"])
     return path

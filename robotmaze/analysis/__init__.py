@@ -1,6 +1,11 @@
-"""Where the memory lives: labels of each step, PCA of the reservoir states, decoding of the
-next decision from states and sensors, figures and the markdown report.
+"""Where the memory lives: the reservoir states of a closed loop, read out.
+
+`collect` (the closed loop and its reservoir states), `labels` (what each step leads to;
+stem samples), `pca` (the two sub-attractors, stem geometry), `decoding` (classifiers of
+the next decision, time-resolved), `figures` (matplotlib PNGs), `report` (the `Analysis`
+bundle and its markdown). The orchestration of a model file is
+`experiments.reservoir_analysis`; its Rerun views are `recording.analysis_log`.
 
 Imports: the world, the reservoir, control, learning and the base modules; never recording
-(Rerun views of an analysis live in `recording`) or experiments.
+or experiments.
 """

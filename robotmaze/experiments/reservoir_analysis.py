@@ -1,0 +1,150 @@
+"""The reservoir analysis of a model file: closed loop, PCA, decoding, JSON, figures, .rrd.
+
+The study's claim (paper, "Reservoir state analysis" and "Reservoir State Prediction") is that
+an ESN that alternates on its own holds the memory of what to do next in its dynamics: its
+states fall on two sub-attractors, one per loop, and a plain classifier reads the coming
+decision from them, while the 8 sensors alone do not tell it. `run_analysis` measures that
+on a closed loop driven by a trained model (`analysis.collect`, `analysis.labels`,
+`analysis.pca`, `analysis.decoding`); `analyse` also writes what it found: the results as
+JSON, the figures (`analysis.figures`) and a Rerun recording (`recording.analysis_log`).
+`robotmaze analyse`, the study and experiment 1 call these.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+from robotmaze.analysis.collect import DEFAULT_STEPS, collect
+from robotmaze.analysis.decoding import decode_sources
+from robotmaze.analysis.figures import write_figures
+from robotmaze.analysis.labels import step_labels
+from robotmaze.analysis.pca import pca, stem_path
+from robotmaze.analysis.report import PAPER, Analysis
+from robotmaze.control import rollout
+from robotmaze.files import write_json
+from robotmaze.recording.analysis_log import write_recording
+from robotmaze.reservoir.network import Esn
+
+__all__ = ["DEFAULT_STEPS", "Analysis", "analyse", "run_analysis"]
+
+# What of the closed loop's summary (`rollout.summarize`) the results keep.
+CLOSED_LOOP_KEYS = (
+    "decisions",
+    "decision_steps",
+    "collisions",
+    "first_failure_step",
+    "first_failure_kind",
+    "alternation_accuracy",
+)
+PAPER_DECODABLE_AFTER = "a few dozen steps after the turn"
+
+
+def analyse(
+    model_path: str | os.PathLike,
+    *,
+    steps: int = DEFAULT_STEPS,
+    rrd: str | os.PathLike | None = None,
+    out: str | os.PathLike | None = None,
+    figures_dir: str | os.PathLike | None = "results",
+    robot: str | os.PathLike | None = None,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Runs a model's closed loop and analyses its reservoir: PCA, decoding, timing.
+
+    Args:
+      model_path: a model file written by `robotmaze train`.
+      steps: closed-loop steps (the paper's PCA: 5000 steps, 7 loops).
+      rrd: if given, a Rerun recording of it all (see `recording.analysis_log`).
+      out: if given, the results as JSON (atomically).
+      figures_dir: where the PNG figures `analysis.figures.FIGURES` go; None for none.
+      robot, seed: as `robotmaze.load`.
+      progress: show the closed loop's progress bar.
+
+    Returns:
+      `run_analysis(...).results`, with the figures written listed under "figures".
+
+    Raises:
+      UsageError: as `run_analysis`.
+    """
+    found = run_analysis(model_path, steps=steps, robot=robot, seed=seed, progress=progress)
+    results, timings = found.results, found.results["timings"]
+    if figures_dir is not None:
+        tick = time.perf_counter()
+        written = write_figures(
+            figures_dir,
+            found.trajectory,
+            found.labels,
+            found.pca_result,
+            found.resolved,
+            found.layout,
+        )
+        results["figures"] = [str(p) for p in written]
+        timings["figures_s"] = time.perf_counter() - tick
+    if rrd is not None:
+        tick = time.perf_counter()
+        write_recording(rrd, found)
+        timings["recording_s"] = time.perf_counter() - tick
+    timings["total_s"] += sum(timings.get(k, 0.0) for k in ("figures_s", "recording_s"))
+    if out is not None:
+        write_json(out, results)
+    return results
+
+
+def run_analysis(
+    model_path: str | os.PathLike,
+    *,
+    steps: int = DEFAULT_STEPS,
+    robot: str | os.PathLike | None = None,
+    seed: int = 0,
+    progress: bool = True,
+) -> Analysis:
+    """The closed loop of a model file and the analysis of its reservoir (see `analyse`).
+
+    Returns:
+      An `Analysis` whose results hold: "pca" {"explained_variance", "separability"},
+      "decoding" {"svm_states", "knn_states", "svm_sensors", "knn_sensors", "samples",
+      "decodable_after_steps" (the SVM on states), "stem_path", "time_resolved" per
+      classifier, the split used}, the run's "closed_loop" summary, "paper", "figures",
+      "timings".
+
+    Raises:
+      UsageError: on a bad model file, or a run too short to decode (fewer than two loops
+        with a stem pass).
+    """
+    started = time.perf_counter()
+    timings: dict[str, float] = {}
+    model = Esn.load(model_path)
+    trajectory, states, env = collect(model, steps, robot=robot, seed=seed, progress=progress)
+    layout = env.task.layout
+    labels = step_labels(trajectory, layout)
+    timings["closed_loop_s"] = time.perf_counter() - started
+
+    tick = time.perf_counter()
+    pca_result = pca(states, labels)
+    timings["pca_s"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    decoding, resolved = decode_sources({"states": states, "sensors": trajectory.ranges}, labels)
+    decoding["stem_path"] = stem_path(trajectory, labels)
+    decoding["time_resolved"] = {key: r.summary() for key, r in resolved.items()}
+    timings["decoding_s"] = time.perf_counter() - tick
+
+    summary = rollout.summarize(env, trajectory)
+    results: dict[str, Any] = {
+        "model": str(model_path),
+        "steps": steps,
+        "closed_loop": {k: summary[k] for k in CLOSED_LOOP_KEYS},
+        "pca": {
+            "explained_variance": pca_result["explained_variance"],
+            "separability": pca_result["separability"],
+        },
+        "decoding": decoding,
+        "paper": {**PAPER, "decodable_after": PAPER_DECODABLE_AFTER},
+        "figures": [],
+        "timings": timings,
+    }
+    timings["total_s"] = time.perf_counter() - started
+    return Analysis(results, trajectory, labels, pca_result, resolved, layout)

@@ -1,0 +1,132 @@
+"""Tests of the reservoir analysis on a real closed loop: the next decision is read from the
+reservoir, not the sensors; `analyse` and `robotmaze analyse` write what they found.
+
+One real model (the `uncued_physics` preset on 50,000 tutor steps, seed 0: the ESN that
+alternates in `test_closed_loop.py`) drives a short closed loop. About 45 s on 2 cores, most
+of it generating the data and training.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+
+from robotmaze.analysis.collect import collect
+from robotmaze.analysis.decoding import CLASSIFIERS, decode
+from robotmaze.analysis.figures import FIGURES
+from robotmaze.analysis.labels import stem_samples, step_labels
+from robotmaze.analysis.pca import PCA_COMPONENTS, pca
+from robotmaze.control import rollout
+from robotmaze.experiments import reservoir_analysis
+from robotmaze.reservoir.config import load_config
+from robotmaze.reservoir.network import Esn
+
+CLOSED_LOOP_STEPS = 3_000  # About 8 loops, 8 stem passes, ~350 stem samples.
+
+
+@pytest.fixture(scope="module")
+def model_path(physics_model_path):
+    """A trained model file that alternates in closed loop (see conftest)."""
+    return physics_model_path
+
+
+@pytest.fixture(scope="module")
+def closed_loop(model_path):
+    """(trajectory, states, labels) of a short closed loop of the trained model."""
+    trajectory, states, env = collect(Esn.load(model_path), CLOSED_LOOP_STEPS, progress=False)
+    return trajectory, states, step_labels(trajectory, env.task.layout)
+
+
+def test_labels_follow_the_decision_events(closed_loop):
+    trajectory, states, labels = closed_loop
+    decisions = [e for e in trajectory.events if e.kind == "decision"]
+    assert len(decisions) >= 6 and rollout.alternation_accuracy(trajectory.decisions()) == 1.0
+    assert states.shape == (CLOSED_LOOP_STEPS, load_config("uncued_physics").units)
+    first, second = decisions[0], decisions[1]
+    assert labels.next_decision[first.step - 1] == first.label
+    assert labels.next_decision[first.step] == second.label
+    assert labels.loop[first.step] == first.label
+    assert labels.loop_index[first.step - 1] == 0 and labels.loop_index[first.step] == 1
+    assert list(labels.decision_steps()) == [e.step for e in decisions]
+    assert (labels.next_decision[decisions[-1].step :] == "").all()
+
+
+def test_states_decode_the_next_decision_better_than_sensors(closed_loop):
+    trajectory, states, labels = closed_loop
+    samples = stem_samples(labels)
+    groups, targets = labels.loop_index[samples], labels.next_decision[samples]
+    assert samples.size > 250 and np.unique(groups).size >= 6
+    score = {
+        f"{name}_{source}": decode(features[samples], targets, groups, classifier=name)
+        for source, features in (("states", states), ("sensors", trajectory.ranges))
+        for name in CLASSIFIERS
+    }
+    assert score["svm_states"] >= 0.95 and score["knn_states"] >= 0.95, score
+    assert score["svm_sensors"] <= score["svm_states"] - 0.2, score
+    assert score["knn_sensors"] < score["knn_states"], score
+
+
+def test_pca_separates_the_two_sub_attractors(closed_loop):
+    _, states, labels = closed_loop
+    result = pca(states, labels)
+    ev = result["explained_variance"]
+    assert len(ev) == PCA_COMPONENTS and ev == sorted(ev, reverse=True)
+    assert result["projection"].shape == (CLOSED_LOOP_STEPS, 3)
+    assert result["separability"]["pc12_linear_accuracy"] > 0.95
+    assert result["separability"]["stem_distance"] > 1.0
+
+
+def test_analyse_writes_results_figures_and_recording(model_path, tmp_path):
+    rrd, out, figures = tmp_path / "analysis.rrd", tmp_path / "analysis.json", tmp_path / "fig"
+    results = reservoir_analysis.analyse(
+        model_path, steps=CLOSED_LOOP_STEPS, rrd=rrd, out=out, figures_dir=figures, progress=False
+    )
+    written = json.loads(out.read_text())
+    for key in (
+        "svm_states",
+        "knn_states",
+        "svm_sensors",
+        "knn_sensors",
+        "samples",
+        "decodable_after_steps",
+    ):
+        assert key in written["decoding"], key
+    assert set(written["pca"]) >= {"explained_variance", "separability"}
+    assert written["decoding"]["svm_states"] == results["decoding"]["svm_states"] >= 0.95
+    after = written["decoding"]["decodable_after_steps"]
+    assert after is not None and 0 <= after < 400
+    for name in FIGURES.values():
+        assert (figures / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in figures.iterdir()) == sorted(FIGURES.values())
+    paths = {str(p) for p in rrc.RrdReader(rrd).store().schema().entity_paths()}
+    assert {
+        "/reservoir/pca",
+        "/reservoir/pca/current",
+        "/decoding/svm_states",
+        "/decoding/svm_sensors",
+        "/run/maze/predicted",
+        "/run/maze/robot",
+    } <= paths
+
+
+def test_analyse_command(model_path, tmp_path):
+    out = tmp_path / "analysis.json"
+    result = subprocess.run(
+        [sys.executable, "-m", "robotmaze", "analyse", "--model", str(model_path),
+         "--steps", "3000", "--out", str(out), "--figures", str(tmp_path), "--quiet"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "from reservoir states" in result.stdout
+    results = json.loads(out.read_text())
+    assert results["decoding"]["svm_states"] > results["decoding"]["svm_sensors"]
+    missing = subprocess.run(
+        [sys.executable, "-m", "robotmaze", "analyse", "--model", str(tmp_path / "no.npz")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert missing.returncode == 2 and "Traceback" not in missing.stderr
