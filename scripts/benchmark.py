@@ -50,7 +50,8 @@ def main() -> int:
     from robotmaze.control.tutor import BraitenbergTutor
     from robotmaze.files import write_json
     from robotmaze.recording import rollout_log as recording
-    from robotmaze.reservoir import esn
+    from robotmaze.reservoir.config import load_config
+    from robotmaze.reservoir.network import Esn
     from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S
 
     rows: dict[str, dict[str, float]] = {}
@@ -73,11 +74,11 @@ def main() -> int:
                        "floor_us": floor}  # fmt: skip
 
     # Reservoir: Esn.step against a bare sparse matvec of the same matrices.
-    config = esn.load_config("uncued")
+    config = load_config("uncued")
     inputs = rng.uniform(0, 1, (args.fit_steps, config.n_inputs))
     targets = np.cumsum(inputs[:, 0] - inputs[:, 7]) * 0.01
     fit_config = dataclasses.replace(config, train_steps=min(args.fit_steps, config.train_steps))
-    net = esn.Esn(fit_config, 0).fit(inputs, targets)
+    net = Esn(fit_config, 0).fit(inputs, targets)
     w = sparse.csr_array(net.W)
     win, x = net.Win, np.zeros(config.units)
 
@@ -120,9 +121,9 @@ def main() -> int:
     # Fit: a full-length fit against running the reservoir alone over the same steps.
     long_config = dataclasses.replace(config, train_steps=args.fit_steps)
     start = time.perf_counter()
-    esn.Esn(long_config, 1).fit(inputs, targets)
+    Esn(long_config, 1).fit(inputs, targets)
     fit_s = time.perf_counter() - start
-    probe = esn.Esn(long_config, 1)
+    probe = Esn(long_config, 1)
     start = time.perf_counter()
     probe.reservoir.run(inputs)
     run_s = time.perf_counter() - start

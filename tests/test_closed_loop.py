@@ -9,14 +9,14 @@ About a minute on 2 cores.
 import pytest
 
 from robotmaze.experiments import experiment1
-from robotmaze.reservoir import esn
+from robotmaze.reservoir.config import load_config
 
 CLOSED_LOOP_STEPS = 2_500  # About 6 decisions.
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_esn_alternates_alone(tutor_data_50k, seed):
-    config = esn.load_config("uncued_physics")
+    config = load_config("uncued_physics")
     run = experiment1.run_seed(tutor_data_50k, config, seed, CLOSED_LOOP_STEPS)
     summary = run.closed_loop
     assert run.open_loop["r2"] > 0.99

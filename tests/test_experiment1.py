@@ -11,7 +11,8 @@ from conftest import SMALL_ESN_TOML
 from rerun.chunk import RrdReader
 
 from robotmaze.learning import dataset, training
-from robotmaze.reservoir import esn
+from robotmaze.reservoir.config import load_config
+from robotmaze.reservoir.network import Esn
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -47,11 +48,11 @@ def test_trained_esn_beats_a_trivial_baseline(workdir):
 
 def test_same_seed_same_weights(workdir):
     data = dataset.Dataset.load(workdir / "data.npz")
-    config = esn.load_config(workdir / "small.toml")
+    config = load_config(workdir / "small.toml")
     a, _ = training.train(data, config, 4)
     b, _ = training.train(data, config, 4)
     c, _ = training.train(data, config, 5)
-    loaded = esn.Esn.load(workdir / "model.npz")
+    loaded = Esn.load(workdir / "model.npz")
     np.testing.assert_array_equal(a.Wout, b.Wout)
     np.testing.assert_array_equal(a.Wout, loaded.Wout)
     assert not np.array_equal(a.Wout, c.Wout)

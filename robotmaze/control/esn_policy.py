@@ -18,7 +18,7 @@ import numpy as np
 from dm_control.rl import control
 
 from robotmaze.control import drive
-from robotmaze.reservoir.esn import Esn
+from robotmaze.reservoir.network import Esn
 from robotmaze.world.geometry import wrap_angle
 from robotmaze.world.robot import RobotParams
 from robotmaze.world.task import load
@@ -40,7 +40,7 @@ class EsnPolicy:
         self.esn = esn
         self.robot = robot
         self.control_timestep = control_timestep
-        self.uses_cues = esn.config.n_inputs == 10
+        self.uses_cues = esn.config.cued
         self.heading_command = 0.0
 
     def reset(self, observation: collections.OrderedDict) -> None:

@@ -1,0 +1,106 @@
+"""The ESN's configuration: the presets, TOML files that override them, validation, `cued`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+from test_reservoir_network import SMALL
+
+from robotmaze.errors import UsageError
+from robotmaze.reservoir import config as config_module
+from robotmaze.reservoir.config import PRESETS, EsnConfig, load_config
+
+
+def test_presets_hold_the_paper_table():
+    uncued, cued = PRESETS["uncued"], PRESETS["cued"]
+    for config in (uncued, cued):
+        assert config.units == 1400
+        assert config.input_connectivity == 0.2
+        assert config.rc_connectivity == 0.19
+        assert config.noise == 1e-2
+        assert config.input_scaling == 1.0
+        assert config.noise_placement == "post_leak"
+        assert config.bias_scaling == 0.0
+        assert (config.warmup, config.train_steps) == (800, 8000)
+    assert (uncued.n_inputs, uncued.cue_scaling) == (8, None)
+    assert (uncued.spectral_radius, uncued.leak_rate, uncued.ridge) == (1.4, 0.0181, 4.1e-8)
+    assert (cued.n_inputs, cued.cue_scaling) == (10, 10.4695)
+    assert (cued.spectral_radius, cued.leak_rate, cued.ridge) == (1.505, 0.06455, 1e-3)
+    assert load_config("cued") is cued
+
+
+def test_toml_file_overrides_a_preset(tmp_path):
+    path = tmp_path / "esn.toml"
+    path.write_text('preset = "cued"\nleak_rate = 0.1\nunits = 300\nwarmup = 10\n')
+    config = load_config(str(path))
+    assert dataclasses.replace(PRESETS["cued"], leak_rate=0.1, units=300, warmup=10) == config
+    path.write_text("ridge = 1\n")  # No preset: based on "uncued"; an integer is a number.
+    assert load_config(path) == dataclasses.replace(PRESETS["uncued"], ridge=1.0)
+
+
+@pytest.mark.parametrize(
+    ("text", "names"),
+    [
+        ("leak_rat = 0.1\n", "leak_rat"),
+        ("leak_rate = 'fast'\n", "leak_rate"),
+        ("units = 1.5\n", "units"),
+        ("leak_rate = 0.0\n", "leak_rate"),
+        ('preset = "cueless"\n', "preset"),
+        ("[esn]\nunits = 3\n", "esn"),
+        ("units = \n", "unreadable"),
+        ("cue_scaling = 5.0\n", "cue_scaling"),  # Uncued base: no cue inputs to scale.
+    ],
+)
+def test_toml_file_refuses_bad_keys_naming_them(tmp_path, text, names):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(UsageError, match=names):
+        load_config(path)
+
+
+def test_unknown_preset_or_missing_file_is_a_usage_error(tmp_path):
+    with pytest.raises(UsageError, match="neither an ESN preset"):
+        load_config("cueed")
+    with pytest.raises(UsageError, match="neither an ESN preset"):
+        load_config(str(tmp_path / "missing.toml"))
+
+
+def test_config_round_trips_through_json():
+    for config in (*PRESETS.values(), SMALL):
+        assert EsnConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    with pytest.raises(UsageError, match="missing ESN config key"):
+        EsnConfig.from_dict({"units": 10})
+    with pytest.raises(UsageError, match="unknown ESN config key 'sr'"):
+        EsnConfig.from_dict({**SMALL.to_dict(), "sr": 1.0})
+
+
+def test_preset_files_are_package_data():
+    presets = Path(config_module.__file__).parent / "presets"
+    assert sorted(p.name for p in presets.glob("esn_*.toml")) == [
+        "esn_cued.toml",
+        "esn_cued_physics.toml",
+        "esn_uncued.toml",
+        "esn_uncued_code.toml",
+        "esn_uncued_physics.toml",
+    ]
+
+
+def test_unknown_target_is_refused_naming_the_choices():
+    with pytest.raises(UsageError, match="'target' must be one of"):
+        dataclasses.replace(SMALL, target="turn")
+
+
+def test_cued_means_the_sensors_then_the_cues():
+    assert not PRESETS["uncued"].cued and not PRESETS["uncued_physics"].cued
+    assert PRESETS["cued"].cued and PRESETS["cued_physics"].cued
+    for config in PRESETS.values():
+        config.check_robot_inputs()
+    other = dataclasses.replace(SMALL, n_inputs=9)
+    assert not other.cued  # A config for another task may take any count ...
+    with pytest.raises(
+        UsageError, match=r"takes 8 inputs \(sensors\) or 10 \(with 2 cues\), not 9"
+    ):
+        other.check_robot_inputs()  # ... but the robot cannot feed it.

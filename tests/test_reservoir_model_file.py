@@ -1,0 +1,127 @@
+"""The ESN's model file: round trips bit for bit, and refuses foreign or broken files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_reservoir_network import SMALL, TRAIN_STEPS, fitted, memory_task
+
+from robotmaze.errors import UsageError
+from robotmaze.reservoir import model_file
+from robotmaze.reservoir.network import Esn
+
+
+@pytest.fixture(scope="module")
+def task():
+    return memory_task()
+
+
+def test_save_and_load_round_trip_bit_for_bit(task, tmp_path):
+    model = fitted(task)
+    path = tmp_path / "models" / "esn.npz"
+    model.save(path, extra={"dataset_sha256": "ab" * 32})
+    loaded = Esn.load(path)
+    assert loaded.config == model.config and loaded.seed == model.seed
+    assert loaded.metadata["extra"] == {"dataset_sha256": "ab" * 32}
+    assert loaded.metadata["reservoirpy_version"] == "0.4.2"
+    for attribute in ("Win", "bias", "Wout", "state"):
+        assert np.array_equal(getattr(loaded, attribute), getattr(model, attribute)), attribute
+    assert np.array_equal(loaded.W.toarray(), model.W.toarray())
+    inputs = task[0][TRAIN_STEPS : TRAIN_STEPS + 200]
+    out_saved, states_saved = model.run(inputs)  # Noise on: the generator state is saved too.
+    out_loaded, states_loaded = loaded.run(inputs)
+    assert np.array_equal(out_saved, out_loaded) and np.array_equal(states_saved, states_loaded)
+    assert [model.step(u) for u in inputs[:5]] == [loaded.step(u) for u in inputs[:5]]
+    assert [p.name for p in path.parent.iterdir()] == ["esn.npz"]  # No temporary left.
+
+
+def test_save_needs_a_trained_readout(tmp_path):
+    with pytest.raises(RuntimeError, match="not trained"):
+        Esn(SMALL, seed=0).save(tmp_path / "esn.npz")
+
+
+@pytest.fixture
+def saved_model(task, tmp_path) -> Path:
+    path = tmp_path / "esn.npz"
+    fitted(task).save(path)
+    return path
+
+
+@pytest.mark.parametrize("kept", [0.001, 0.5, 0.999])
+def test_load_refuses_a_truncated_file(saved_model, kept):
+    data = saved_model.read_bytes()
+    saved_model.write_bytes(data[: int(len(data) * kept)])
+    with pytest.raises(UsageError, match="unreadable ESN model file"):
+        Esn.load(saved_model)
+
+
+def test_load_refuses_an_npz_with_other_keys(tmp_path):
+    path = tmp_path / "other.npz"
+    np.savez(path, weights=np.ones(3), labels=np.arange(3))
+    with pytest.raises(UsageError, match=r"not an ESN model file.*missing: W_data"):
+        Esn.load(path)
+
+
+def test_load_refuses_a_text_file_and_a_missing_file(tmp_path):
+    path = tmp_path / "esn.npz"
+    path.write_text("this is not a model\n")
+    with pytest.raises(UsageError, match=r"not an \.npz archive"):
+        Esn.load(path)
+    with pytest.raises(UsageError, match="no such ESN model file"):
+        Esn.load(tmp_path / "missing.npz")
+
+
+def test_load_refuses_misshapen_or_foreign_entries(saved_model, tmp_path):
+    with np.load(saved_model) as archive:
+        arrays = dict(archive)
+    cases = {
+        "Win has shape": {"Win": arrays["Win"][:, :3]},
+        "W's CSR parts": {"W_indptr": arrays["W_indptr"][::-1].copy()},
+        "must be finite float64": {"state": arrays["state"].astype(np.float32)},
+        "metadata format": {"metadata": np.array(json.dumps({"format": "other"}))},
+    }
+    for message, change in cases.items():
+        path = tmp_path / "broken.npz"
+        np.savez(path, **{**arrays, **change})
+        with pytest.raises(UsageError, match=message):
+            Esn.load(path)
+
+
+def test_the_file_holds_the_documented_entries_in_order(saved_model):
+    with np.load(saved_model) as archive:
+        assert archive.files == list(model_file.MODEL_KEYS)
+        meta = json.loads(str(archive["metadata"]))
+    assert (meta["format"], meta["format_version"]) == ("robotmaze.esn", 1)
+    assert list(meta) == [
+        "format",
+        "format_version",
+        "config",
+        "seed",
+        "n_inputs",
+        "units",
+        "reservoirpy_version",
+        "robotmaze_version",
+        "noise_rng_state",
+        "extra",
+    ]
+
+
+def test_saving_twice_gives_the_same_bytes(task, tmp_path):
+    fitted(task).save(tmp_path / "a.npz", extra={"k": 1})
+    fitted(task).save(tmp_path / "b.npz", extra={"k": 1})
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+
+
+def test_load_refuses_a_bad_noise_generator_state(saved_model, tmp_path):
+    with np.load(saved_model) as archive:
+        arrays = dict(archive)
+    meta = json.loads(str(arrays["metadata"]))
+    for state in (None, {"bit_generator": "MT19937"}):
+        meta["noise_rng_state"] = state
+        path = tmp_path / "noise.npz"
+        np.savez(path, **{**arrays, "metadata": np.array(json.dumps(meta))})
+        with pytest.raises(UsageError, match="bad noise generator state"):
+            Esn.load(path)
