@@ -93,13 +93,15 @@ def _listening(port: int) -> bool:
 
 
 def _received_rows(path: pathlib.Path, entity: str) -> int:
-    """Rows of `entity` in the (still growing) file the server writes; 0 if unreadable yet."""
+    """Temporal rows of `entity` in the (still growing) file the server writes; 0 if
+    unreadable yet."""
     if not path.is_file() or path.stat().st_size == 0:
         return 0
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a file being written has no footer yet
-            chunks = rrc.RrdReader(path).stream().filter(content=entity).to_chunks()
+            stream = rrc.RrdReader(path).stream()
+            chunks = stream.filter(content=entity, is_static=False).to_chunks()
     except Exception:  # a message half-written
         return 0
     return sum(c.to_record_batch().num_rows for c in chunks)

@@ -393,7 +393,8 @@ def log_rollout(
         _join(prefix, "maze/robot/rays"),
         time,
         rr.LineStrips2D.columns(
-            strips=rays.reshape(-1, 2, 2), colors=scene3d.ray_colors(trajectory.ranges.reshape(-1))
+            strips=scene3d.strips_array(rays.reshape(-1, 2, 2)),
+            colors=scene3d.ray_colors(trajectory.ranges.reshape(-1)),
         ).partition(np.full(steps, NUM_SENSORS)),
         strict=True,
     )

@@ -28,6 +28,7 @@ import dataclasses
 
 import mujoco
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -59,6 +60,19 @@ def ray_colors(ranges: np.ndarray) -> np.ndarray:
     """(N,) sensor values in [0, 1] -> (N, 3) uint8 colours, near = red, far = green."""
     v = np.clip(ranges, 0.0, 1.0)
     return (np.stack([1.0 - v, v, np.zeros_like(v)], axis=-1) * 255).astype(np.uint8)
+
+
+def strips_array(points: np.ndarray) -> pa.Array:
+    """(N, K, D) points, D = 2 or 3 -> N line strips of K points as a Rerun LineStrip2D/3D
+    Arrow array, built in one go (Rerun's own conversion loops over the strips in Python,
+    which is most of the time of writing a long rollout's rays)."""
+    n, k, dims = points.shape
+    batch = rr.components.LineStrip3DBatch if dims == 3 else rr.components.LineStrip2DBatch
+    strip_type = batch([]).as_arrow_array().type
+    values = pa.array(np.ascontiguousarray(points, np.float32).reshape(-1), pa.float32())
+    inner = pa.FixedSizeListArray.from_arrays(values, type=strip_type.value_type)
+    offsets = pa.array(np.arange(0, n * k + 1, k, dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, inner, type=strip_type)
 
 
 def xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -106,15 +120,20 @@ class BodyRecorder:
     """`rollout.run` observer: copies the moving bodies' poses at every step.
 
     `rollout.run` calls it before the physics step, so row t holds the state the policy
-    saw at step t, like the trajectory's row t.
+    saw at step t, like the trajectory's row t. It copies the contiguous range of body ids
+    that holds the moving bodies (one slice copy per array, well under a microsecond; a
+    fancy-indexed copy costs several times more) and picks the bodies out in `poses`.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, steps: int) -> None:
         self.model = model
         self.bodies = moving_bodies(model)
+        first = int(self.bodies.min()) if self.bodies.size else 0
+        self._span = slice(first, int(self.bodies.max()) + 1 if self.bodies.size else 0)
         self._xpos, self._xquat = data.xpos, data.xquat  # views onto MjData, valid while it lives
-        self.xpos = np.zeros((steps, len(self.bodies), 3))
-        self.xquat = np.zeros((steps, len(self.bodies), 4))
+        width = self._span.stop - self._span.start
+        self.xpos = np.zeros((steps, width, 3))
+        self.xquat = np.zeros((steps, width, 4))
         self.recorded = 0
 
     @classmethod
@@ -123,14 +142,16 @@ class BodyRecorder:
         return cls(env.physics.model.ptr, env.physics.data.ptr, steps)
 
     def __call__(self, t: int) -> None:
-        np.take(self._xpos, self.bodies, axis=0, out=self.xpos[t])
-        np.take(self._xquat, self.bodies, axis=0, out=self.xquat[t])
-        self.recorded = max(self.recorded, t + 1)
+        self.xpos[t] = self._xpos[self._span]
+        self.xquat[t] = self._xquat[self._span]
+        if t >= self.recorded:
+            self.recorded = t + 1
 
     def poses(self) -> BodyPoses:
         """The poses recorded so far."""
+        columns = self.bodies - self._span.start
         n = self.recorded
-        return BodyPoses(self.model, self.bodies, self.xpos[:n], self.xquat[:n])
+        return BodyPoses(self.model, self.bodies, self.xpos[:n, columns], self.xquat[:n, columns])
 
 
 def _part(
@@ -327,13 +348,14 @@ def log_scene(
             strict=True,
         )
     origins, ends = rays(poses, trajectory.ranges)
+    style = rr.LineStrips3D.from_fields(radii=RAY_LINE_RADIUS_M)
+    rec.log(f"{root}/rays", style, static=True, strict=True)
     rec.send_columns(
         f"{root}/rays",
         time,
         rr.LineStrips3D.columns(
-            strips=np.stack([origins, ends], axis=2).reshape(-1, 2, 3),
+            strips=strips_array(np.stack([origins, ends], axis=2).reshape(-1, 2, 3)),
             colors=ray_colors(trajectory.ranges.reshape(-1)),
-            radii=np.full(origins.shape[0] * origins.shape[1], RAY_LINE_RADIUS_M),
         ).partition(np.full(steps, origins.shape[1])),
         strict=True,
     )
