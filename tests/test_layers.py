@@ -22,7 +22,7 @@ LAYERS = [
     {"analysis"},
     {"recording"},
     {"experiments"},
-    {"cli", "__init__", "__main__"},
+    {"cli", "__init__", "__main__", "gym_env"},
 ]
 RANK = {name: rank for rank, names in enumerate(LAYERS) for name in names}
 
