@@ -23,8 +23,8 @@ ReservoirPy 0.4 differs from the 0.3 the authors used, and this module says whic
 - Readout: 0.4's `Ridge(fit_bias=True)` centres states and targets, so its bias is not
   penalised; 0.3 solved the [1; x] design with the bias penalised like every weight. The two
   differ by ridge * c^2 in the loss, negligible here (ridge <= 1e-3 against 7,200 samples).
-  The readout is data (`robotmaze.reservoir.readout`): `fit` solves it as ReservoirPy's
-  `Ridge` does, `fit_readout` from given features in chunks, `set_readout` sets it.
+  `fit` solves it as ReservoirPy's `Ridge` does; `fit_readout` and `set_readout` take the
+  readout as data (`robotmaze.reservoir.readout`).
 
 One integer seed decides everything: a `numpy.random.SeedSequence(seed)` spawns one stream
 for ReservoirPy's initialisers (W, Win, bias) and one for the reservoir noise, so the same
@@ -46,8 +46,6 @@ from scipy import sparse
 from robotmaze.errors import UsageError
 from robotmaze.reservoir import model_file, readout, series, targets
 from robotmaze.reservoir.config import NOISE_PLACEMENTS, EsnConfig
-
-CHUNK_STEPS = readout.RIDGE_CHUNK_STEPS  # Samples per chunk of the ridge sums.
 
 
 class NoisyReservoir(Reservoir):
@@ -216,9 +214,7 @@ class Esn:
         result so far). The reservoir keeps the state reached at the end of training, where a
         closed loop should start. With `keep_states`, the samples stay in `training_set`, so
         refits (`fit_readout`, `training_set.sums()`) need no second reservoir run.
-
-        Raises:
-          UsageError: on wrong shapes, non-finite values, or no more steps than `warmup`.
+        UsageError on wrong shapes, non-finite values, or no more steps than `warmup`.
         """
         samples = self.training_samples(inputs, headings)
         ridge = self.config.ridge
@@ -241,15 +237,13 @@ class Esn:
         return readout.TrainingSet(features=features[warmup:], targets=y[warmup:steps])
 
     def fit_readout(
-        self, features: np.ndarray, outputs: np.ndarray, *, chunk_steps: int = CHUNK_STEPS
+        self, features: np.ndarray, outputs: np.ndarray, *, chunk_steps: int = readout.CHUNK_STEPS
     ) -> Esn:
         """Fits the readout by ridge (`config.ridge`) on given samples, summed in chunks
         (`readout.fit_ridge`): `features` (T, n_features) as `features` makes them, `outputs`
         (T, n_outputs) as `targets.encode` makes them. Leaves the state alone; returns self."""
-        ridge = self.config.ridge
-        return self.set_readout(
-            readout.fit_ridge(features, outputs, ridge, chunk_steps=chunk_steps)
-        )
+        fit = readout.fit_ridge(features, outputs, self.config.ridge, chunk_steps=chunk_steps)
+        return self.set_readout(fit)
 
     def set_readout(self, weights: readout.Readout) -> Esn:
         """Sets the readout (e.g. solved from merged `RidgeSums`); returns self. UsageError
@@ -352,21 +346,16 @@ def _draw_reservoir(config: EsnConfig, seed: int) -> NoisyReservoir:
         )
     else:
         bias = 0.0
-    reservoir = NoisyReservoir(
-        units=config.units,
-        lr=config.leak_rate,
+    reservoir = _node(
+        config,
+        np.random.default_rng(noise_seq),
         sr=config.spectral_radius,
         input_scaling=config.input_scaling_vector(),
         input_connectivity=config.input_connectivity,
         rc_connectivity=config.rc_connectivity,
         bias=bias,
-        input_dim=config.n_inputs,
         seed=np.random.default_rng(matrix_seq),
-        noise_rc=config.noise,
-        noise_placement=config.noise_placement,
-        noise_seed=np.random.default_rng(noise_seq),
     )
-    reservoir.initialize(np.zeros((1, config.n_inputs)))
     reservoir.W = sparse.csr_array(reservoir.W)
     reservoir.Win = _dense(reservoir.Win)  # 8-10 columns: dense is faster than COO.
     reservoir.bias = np.broadcast_to(_dense(reservoir.bias).ravel(), (config.units,)).copy()
@@ -375,23 +364,32 @@ def _draw_reservoir(config: EsnConfig, seed: int) -> NoisyReservoir:
 
 def _rebuilt_reservoir(contents: model_file.ModelContents) -> NoisyReservoir:
     """The reservoir of a model file, in its saved state, its noise generator where it was."""
-    config = contents.config
     noise_rng = np.random.Generator(np.random.PCG64())
     noise_rng.bit_generator.state = contents.noise_rng_state
-    reservoir = NoisyReservoir(
-        units=config.units,
-        lr=config.leak_rate,
+    reservoir = _node(
+        contents.config,
+        noise_rng,
         W=contents.W,
         Win=contents.Win,
         bias=contents.bias,
-        input_dim=config.n_inputs,
         seed=0,  # Unused: every matrix is given.
+    )
+    reservoir.state = {"out": contents.state.copy()}
+    return reservoir
+
+
+def _node(config: EsnConfig, noise_rng: np.random.Generator, **matrices: Any) -> NoisyReservoir:
+    """The initialised node of `config`; `matrices`: W, Win, bias or their initialisers."""
+    reservoir = NoisyReservoir(
+        units=config.units,
+        lr=config.leak_rate,
+        input_dim=config.n_inputs,
         noise_rc=config.noise,
         noise_placement=config.noise_placement,
         noise_seed=noise_rng,
+        **matrices,
     )
     reservoir.initialize(np.zeros((1, config.n_inputs)))
-    reservoir.state = {"out": contents.state.copy()}
     return reservoir
 
 

@@ -34,7 +34,7 @@ from scipy import linalg
 
 from robotmaze.errors import UsageError
 
-RIDGE_CHUNK_STEPS = 4096  # Samples per chunk of F^T F (4096 x 1400 float64: 46 MB).
+CHUNK_STEPS = 4096  # Samples per chunk of F^T F (4096 x 1400 float64: 46 MB).
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,7 +96,7 @@ class RidgeSums:
         targets: np.ndarray,
         *,
         weight: float = 1.0,
-        chunk_steps: int = RIDGE_CHUNK_STEPS,
+        chunk_steps: int = CHUNK_STEPS,
     ) -> RidgeSums:
         """Adds samples: rows of `features` (T, n_features) and `targets` (T, n_outputs).
 
@@ -154,7 +154,7 @@ class RidgeSums:
 
 
 def fit_ridge(
-    features: np.ndarray, targets: np.ndarray, ridge: float, *, chunk_steps: int = RIDGE_CHUNK_STEPS
+    features: np.ndarray, targets: np.ndarray, ridge: float, *, chunk_steps: int = CHUNK_STEPS
 ) -> Readout:
     """The ridge readout of these samples, from sums accumulated `chunk_steps` rows at a time."""
     f, y = _checked_pair(features, targets, None)
@@ -209,7 +209,7 @@ class TrainingSet:
     features: np.ndarray
     targets: np.ndarray
 
-    def sums(self, *, chunk_steps: int = RIDGE_CHUNK_STEPS) -> RidgeSums:
+    def sums(self, *, chunk_steps: int = CHUNK_STEPS) -> RidgeSums:
         """Their ridge sums, to merge with corrections and `solve`."""
         sums = RidgeSums(self.features.shape[1], self.targets.shape[1])
         return sums.add(self.features, self.targets, chunk_steps=chunk_steps)
