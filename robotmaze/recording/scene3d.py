@@ -246,8 +246,8 @@ def geom_shape(model: mujoco.MjModel, g: int) -> rr.AsComponents | None:
 def _log_geom(
     rec: rr.RecordingStream, path: str, shape: rr.AsComponents, pos: np.ndarray, quat: np.ndarray
 ) -> None:
-    rec.log(path, rr.Transform3D(translation=pos, quaternion=xyzw(quat)), static=True, strict=True)
-    rec.log(path, shape, static=True, strict=True)
+    transform = rr.Transform3D(translation=pos, quaternion=xyzw(quat))
+    rec.log(path, transform, shape, static=True, strict=True)  # one chunk, not two
 
 
 def log_model(
