@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 from robotmaze.analysis.collect import DEFAULT_STEPS, collect
@@ -27,7 +28,7 @@ from robotmaze.files import write_json
 from robotmaze.recording.analysis_log import write_recording
 from robotmaze.reservoir.network import Esn
 
-__all__ = ["DEFAULT_STEPS", "Analysis", "analyse", "run_analysis"]
+__all__ = ["DEFAULT_STEPS", "Analysis", "analyse", "run_analysis", "save_figures"]
 
 # What of the closed loop's summary (`rollout.summarize`) the results keep.
 CLOSED_LOOP_KEYS = (
@@ -73,15 +74,7 @@ def analyse(
     results, timings = found.results, found.results["timings"]
     if figures_dir is not None:
         tick = time.perf_counter()
-        written = write_figures(
-            figures_dir,
-            found.trajectory,
-            found.labels,
-            found.pca_result,
-            found.resolved,
-            found.layout,
-        )
-        results["figures"] = [str(p) for p in written]
+        save_figures(found, figures_dir)
         timings["figures_s"] = time.perf_counter() - tick
     if rrd is not None:
         tick = time.perf_counter()
@@ -148,3 +141,18 @@ def run_analysis(
     }
     timings["total_s"] = time.perf_counter() - started
     return Analysis(results, trajectory, labels, pca_result, resolved, layout)
+
+
+def save_figures(found: Analysis, figures_dir: str | os.PathLike) -> list[Path]:
+    """Writes the figures of `found` into `figures_dir` (`analysis.figures.write_figures`)
+    and lists them under `found.results["figures"]`; returns their paths."""
+    written = write_figures(
+        figures_dir,
+        found.trajectory,
+        found.labels,
+        found.pca_result,
+        found.resolved,
+        found.layout,
+    )
+    found.results["figures"] = [str(p) for p in written]
+    return written

@@ -9,6 +9,7 @@ Per-step data goes in columns (`send_columns`), styles are logged once.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 
 import numpy as np
 import rerun as rr
@@ -202,30 +203,20 @@ def _log_pca(rec: rr.RecordingStream, found: Analysis, prefix: str) -> None:
         static=True,
         strict=True,
     )
-    rec.log(
+    _log_columns(
+        rec,
         f"{root}/pca/current",
         rr.Points3D.from_fields(radii=CURRENT_RADIUS_FRACTION * extent, colors=CURRENT_COLOR),
-        static=True,
-        strict=True,
-    )
-    rec.send_columns(
-        f"{root}/pca/current",
         time_column,
         rr.Points3D.columns(positions=projection),
-        strict=True,
-    )
-    rec.log(
-        f"{root}/pca/trail",
-        rr.LineStrips3D.from_fields(radii=TRAIL_RADIUS_FRACTION * extent, colors=CURRENT_COLOR),
-        static=True,
-        strict=True,
     )
     back = np.clip(np.arange(steps)[:, None] + np.arange(1 - TRAIL_STEPS, 1), 0, None)
-    rec.send_columns(
+    _log_columns(
+        rec,
         f"{root}/pca/trail",
+        rr.LineStrips3D.from_fields(radii=TRAIL_RADIUS_FRACTION * extent, colors=CURRENT_COLOR),
         time_column,
         rr.LineStrips3D.columns(strips=projection[back]).partition(np.ones(steps, np.int64)),
-        strict=True,
     )
 
 
@@ -234,17 +225,12 @@ def _log_decoding(rec: rr.RecordingStream, found: Analysis, prefix: str) -> None
     root = _under(prefix, "decoding")[1:]
     labels = found.labels
     known = np.flatnonzero(labels.labelled)
-    rec.log(
+    _log_columns(
+        rec,
         f"{root}/truth",
         rr.SeriesLines(names="true next decision", colors=TRUTH_COLOR, widths=4.0),
-        static=True,
-        strict=True,
-    )
-    rec.send_columns(
-        f"{root}/truth",
         [rr.TimeColumn(recording.TIMELINE, sequence=known)],
         rr.Scalars.columns(scalars=[signed(c) for c in labels.next_decision[known]]),
-        strict=True,
     )
     styles = {
         "svm": lambda name: rr.SeriesPoints(
@@ -255,10 +241,22 @@ def _log_decoding(rec: rr.RecordingStream, found: Analysis, prefix: str) -> None
     time_column = [rr.TimeColumn(recording.TIMELINE, sequence=np.arange(labels.steps))]
     for key, result in found.resolved.items():
         name = key.split("_")[0]
-        rec.log(f"{root}/{key}", styles[name](name.upper()), static=True, strict=True)
-        rec.send_columns(
+        _log_columns(
+            rec,
             f"{root}/{key}",
+            styles[name](name.upper()),
             time_column,
             rr.Scalars.columns(scalars=[signed(c) for c in result.predictions]),
-            strict=True,
         )
+
+
+def _log_columns(
+    rec: rr.RecordingStream,
+    entity: str,
+    style: rr.AsComponents,
+    times: list[rr.TimeColumn],
+    columns: Iterable[rr.ComponentColumn],
+) -> None:
+    """A static style for `entity`, then its per-step data in columns."""
+    rec.log(entity, style, static=True, strict=True)
+    rec.send_columns(entity, times, columns, strict=True)
