@@ -12,16 +12,20 @@ i.e. the regression on centred features and targets, so the bias is not penalise
 
 Only the sums A, B, S, s, n are needed, and they add up: `RidgeSums` accumulates them chunk
 by chunk (no copy of a long run of states beyond one chunk's products) and from several
-runs (training data plus corrections recorded later), and `solve` gives the readout in a
-fraction of a second for 1400 features, without running the reservoir again.
+runs (training data plus corrections recorded later), and `solve` gives the readout without
+running the reservoir again: one 1400 x 1400 symmetric solve, 0.3 s on the 2-core machine
+(measured; over a second when it is shared).
 
 Two fits, one formula:
 
 - `fit_like_reservoirpy`: ReservoirPy's `Ridge` itself, on the whole block at once: the
   numbers `Esn.fit` has always produced, bit for bit (what the results files hold).
 - `fit_ridge` / `RidgeSums`: the same sums over chunks. Summing in another order changes
-  the last bits (relative differences of about 1e-12 in the weights, measured), and an ESN's
-  closed loop can amplify even those, so this is the fast path for refits, not the default.
+  the sums in their last bits, and the centred normal equations of a 1400-unit reservoir are
+  ill-conditioned: on the 45,000-step `uncued_physics` and `cued_physics` fits the weights
+  moved by up to 1.2e-6 (relative to the largest), the open-loop outputs by 3e-8 (measured).
+  A closed loop can amplify even that, so this is the fast path for refits (corrections
+  merged with the training sums, then one solve), not the default.
 """
 
 from __future__ import annotations
