@@ -10,12 +10,13 @@ import mujoco
 import numpy as np
 import pytest
 import rerun as rr
+import rerun.blueprint as rrb
 import rerun.chunk as rrc
 
 import robotmaze
 from robotmaze.control import rollout
 from robotmaze.control.tutor import BraitenbergTutor
-from robotmaze.recording import scene3d
+from robotmaze.recording import rollout_log, scene3d
 from robotmaze.recording.rollout_log import write_rollout
 from robotmaze.world.robot import ROBOTS_DIR, shipped_robots
 from robotmaze.world.task import CONTROL_TIMESTEP_S
@@ -228,3 +229,20 @@ def test_pose_length_mismatch(run: Run, tmp_path: pathlib.Path) -> None:
     short = dataclasses.replace(run.poses, xpos=run.poses.xpos[:-1], xquat=run.poses.xquat[:-1])
     with pytest.raises(ValueError, match="body poses"):
         write_rollout(tmp_path / "bad.rrd", run.env.task.layout, run.log, scene=short)
+
+
+def _views(item) -> list:
+    """Every view inside a blueprint container, depth first."""
+    if isinstance(item, rrb.Container):
+        return [view for child in item.contents for view in _views(child)]
+    return [item]
+
+
+def test_blueprint_puts_3d_beside_the_map() -> None:
+    """With the scene, the rollout and sequence layouts hold a 3D view of `<prefix>/scene`
+    next to the 2D map; without it they are as before."""
+    for layout in (rollout_log.rollout_view, rollout_log.sequence_view):
+        views = _views(layout("runs/a", scene=True))
+        spatial = [v for v in views if isinstance(v, rrb.Spatial3DView)]
+        assert [str(v.origin) for v in spatial] == ["/runs/a/scene"]
+        assert not [v for v in _views(layout("runs/a")) if isinstance(v, rrb.Spatial3DView)]
