@@ -14,8 +14,8 @@ from pathlib import Path
 
 from robotmaze.control import rollout
 from robotmaze.control.tutor import BraitenbergTutor
+from robotmaze.recording.body_poses import BodyPoses, BodyRecorder
 from robotmaze.recording.rollout_log import write_rollout
-from robotmaze.recording.scene3d import BodyPoses, BodyRecorder
 from robotmaze.world.task import CONTROL_TIMESTEP_S, load
 
 PER_STEPS = 1000  # sizes are given per this many steps
