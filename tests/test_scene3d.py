@@ -14,7 +14,6 @@ import rerun.blueprint as rrb
 import rerun.chunk as rrc
 
 import robotmaze
-from robotmaze.control import rollout
 from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.recording import rollout_log, scene3d
 from robotmaze.recording.rollout_log import write_rollout
@@ -66,17 +65,15 @@ class Run:
 def _run(robot: str | pathlib.Path, path: pathlib.Path) -> Run:
     env = robotmaze.load(robot, seed=0, tutor_walls=True, time_limit=float("inf"))
     tutor = BraitenbergTutor(env.task.robot, CONTROL_TIMESTEP_S)
-    recorder = scene3d.BodyRecorder.for_env(env, STEPS)
     xpos, xquat = [], []
 
-    def observe(t: int) -> None:
-        recorder(t)
+    def observe(t: int) -> None:  # runs after the scene's own recorder
         xpos.append(env.physics.data.xpos.copy())
         xquat.append(env.physics.data.xquat.copy())
 
-    log = rollout.run(env, tutor, STEPS, progress=False, observer=observe)
-    write_rollout(path, env.task.layout, log, scene=recorder.poses())
-    return Run(env, log, recorder.poses(), np.array(xpos), np.array(xquat), rrc.RrdReader(path))
+    log, poses = scene3d.run(env, tutor, STEPS, progress=False, observer=observe)
+    write_rollout(path, env.task.layout, log, scene=poses)
+    return Run(env, log, poses, np.array(xpos), np.array(xquat), rrc.RrdReader(path))
 
 
 @pytest.fixture(scope="module", params=[*shipped_robots(), "mesh"])
