@@ -110,6 +110,8 @@ class RidgeSums:
         f, y = _checked_pair(features, targets, self.xty.shape)
         if not weight > 0:
             raise UsageError(f"sample weight must be > 0, got {weight!r}")
+        if chunk_steps < 1:
+            raise UsageError(f"chunk_steps must be >= 1, got {chunk_steps!r}")
         for start in range(0, len(f), chunk_steps):
             fc, yc = f[start : start + chunk_steps], y[start : start + chunk_steps]
             products = (fc.T @ fc, fc.T @ yc, fc.sum(axis=0), yc.sum(axis=0))
