@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from robotmaze.errors import UsageError
-from robotmaze.experiments import experiment2
+from robotmaze.experiments import closed_loop
 from robotmaze.world import itinerary
 from robotmaze.world.trajectory import Event, Trajectory
 
@@ -43,7 +43,7 @@ def test_cued_esn_follows_a_sequence_that_is_not_alternation(cued_model_path, tm
 def test_cued_esn_follows_a_random_sequence_it_never_saw(cued_model_path, tmp_path):
     summary = _rollout(cued_model_path, "random", tmp_path, "--seed", "7")
     requested = summary["requested"]
-    training = experiment2.training_sequence(0)
+    training = closed_loop.training_sequence(0)
     assert requested == itinerary.random_sequence(7)[: len(requested)]
     assert requested not in training * 2  # Not a stretch of the training loop sequence.
     assert summary["sequence_accuracy"] == 1.0, summary
@@ -69,7 +69,7 @@ def test_cue_band_is_lit_in_the_recording_while_a_cue_is_on(cued_model_path, tmp
 @pytest.mark.parametrize("bad", ["ABC", "", "L R"])
 def test_invalid_sequences_are_refused_with_one_line(bad):
     with pytest.raises(UsageError, match="use the letters L/R"):
-        experiment2.check_sequences([bad])
+        closed_loop.check_sequences([bad])
     script = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "experiment2.py"), "--sequences", bad],
         capture_output=True, text=True, timeout=60,
@@ -87,14 +87,14 @@ def test_random_sequences_come_from_the_seed_and_mix_repeats_and_alternations():
     a, b = itinerary.random_sequence(3), itinerary.random_sequence(3)
     assert a == b and a != itinerary.random_sequence(4)
     assert set(a) == {"L", "R"} and "LL" in a and "RR" in a and "LR" in a
-    assert experiment2.requested_sequence("random", 3) != experiment2.training_sequence(3)
-    assert experiment2.requested_sequence("AABB", 3) == "LLRR"
+    assert closed_loop.requested_sequence("random", 3) != closed_loop.training_sequence(3)
+    assert closed_loop.requested_sequence("AABB", 3) == "LLRR"
 
 
 def test_requested_series_switches_after_each_decision():
     log = Trajectory.empty(10)
     log.events = [Event(2, "decision", "L"), Event(6, "decision", "L")]
-    series = experiment2.requested_series(log, "LLR")
+    series = closed_loop.requested_series(log, "LLR")
     assert np.array_equal(series, [1, 1, 1, 1, 1, 1, 1, -1, -1, -1])
 
 

@@ -1,4 +1,13 @@
-"""Robustness tooling at a tiny size: check-robot on every shipped robot, the sweep script."""
+"""Robustness at a tiny size: what the table computes, checked against values that are known.
+
+- check-robot on every shipped robot;
+- the conditions, in order, from robots, perturbations and a sweep;
+- the counts of a condition from given closed-loop summaries (no simulation);
+- a real tiny run on the reference body, where the transfer and the retrained ESN are the
+  same network (same data, same seed), so both must drive the same way, and the tutor
+  alternates without a collision;
+- the command end to end (`scripts/robustness.py`), every condition written.
+"""
 
 import json
 import subprocess
@@ -9,17 +18,23 @@ import pytest
 from conftest import SMALL_CUED_ESN_TOML, SMALL_ESN_TOML
 from rerun.chunk import RrdReader
 
+from robotmaze.experiments import robustness, robustness_report, runs
+from robotmaze.experiments.robustness import Condition, ConditionResult, CuedResult
+from robotmaze.reservoir.config import load_config
+from robotmaze.reservoir.network import Esn
 from robotmaze.world import robot
 
 ROOT = Path(__file__).resolve().parent.parent
+TUTOR_STEPS = 1_200  # About three decisions: enough for an alternation to be scored.
 
 
 @pytest.mark.parametrize("name", sorted(robot.shipped_robots()))
 def test_check_robot_on_every_shipped_robot(name):
     result = subprocess.run(
         [sys.executable, "-m", "robotmaze", "check-robot", name, "--json"],
-        capture_output=True, text=True,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 0, result.stderr
     found = json.loads(result.stdout)
     params = robot.check_robot(name)
@@ -28,34 +43,204 @@ def test_check_robot_on_every_shipped_robot(name):
     assert len(found["sensor_angles_deg"]) == 8
 
 
+def test_conditions_come_in_order_with_their_sweep_values():
+    found = robustness.conditions(
+        ["models/robots/compact.xml"], ["mass=1.5"], "sensor_noise=0,0.05"
+    )
+    assert found == [
+        Condition(name="compact", robot="models/robots/compact.xml"),
+        Condition(name="reference mass=1.5", perturb="mass=1.5"),
+        Condition(name="sensor_noise=0", perturb="sensor_noise=0", sweep=("sensor_noise", 0.0)),
+        Condition(
+            name="sensor_noise=0.05", perturb="sensor_noise=0.05", sweep=("sensor_noise", 0.05)
+        ),
+    ]
+    assert not any(c.is_reference for c in found)
+    assert Condition(name="reference").is_reference
+    assert robustness.conditions([], [], "") == []
+
+
+def _summary(*, alternates=True, collisions=0, accuracy=None, off_course=0, decisions="RL"):
+    return {
+        "alternates": alternates,
+        "collisions": collisions,
+        "decisions": decisions,
+        "decisions_taken": decisions,
+        "sequence_accuracy": accuracy,
+        "off_course": off_course,
+    }
+
+
+def _result(tutor_collisions: int) -> ConditionResult:
+    cued = CuedResult(
+        sequence="AABB",
+        summaries={
+            # Follows; a perfect accuracy with a collision does not; no decision counts 0.
+            "transfer": [_summary(accuracy=1.0), _summary(accuracy=None, decisions="")],
+            "retrain": [_summary(accuracy=1.0, collisions=2), _summary(accuracy=0.5)],
+        },
+    )
+    return ConditionResult(
+        condition=Condition(
+            name="sensor_noise=0.1", perturb="sensor_noise=0.1", sweep=("sensor_noise", 0.1)
+        ),
+        tutor={"alternation_accuracy": 1.0, "collisions": tutor_collisions},
+        tutor_data_collisions=3,
+        nrmse_retrained=[0.01, 0.03],
+        summaries={
+            "transfer": [_summary(), _summary(alternates=False, collisions=5, decisions="RR")],
+            "retrain": [_summary(), _summary()],
+        },
+        closed_loop_steps=TUTOR_STEPS,
+        cued=cued,
+        logs={},
+        layout=None,  # Only recordings need it.
+    )
+
+
+def test_a_conditions_counts_come_from_its_summaries():
+    found = _result(tutor_collisions=0).to_dict()
+    assert found["condition"] == "sensor_noise=0.1" and found["robot"] == "reference"
+    assert found["sweep"] == ("sensor_noise", 0.1)
+    assert found["tutor_alternates"] is True and found["tutor_data_collisions"] == 3
+    assert found["open_loop_nrmse_retrained"] == pytest.approx(0.02)
+    assert (found["transfer_alternating_runs"], found["retrain_alternating_runs"]) == (1, 2)
+    assert found["transfer_collisions"] == [0, 5] and found["retrain_collisions"] == [0, 0]
+    assert found["transfer_decisions"] == ["RL", "RR"] and found["runs"] == 2
+    cued = found["cued_sequence_accuracy"]
+    assert cued["transfer"] == 0.5 and cued["retrain"] == 0.75
+    assert cued["per_run"] == {"transfer": [1.0, None], "retrain": [1.0, 0.5]}
+    assert cued["followed_runs"] == {"transfer": 1, "retrain": 0}
+    assert cued["collisions"] == {"transfer": [0, 0], "retrain": [2, 0]}
+    # A tutor that alternates but touches a wall does not pass.
+    assert _result(tutor_collisions=1).to_dict()["tutor_alternates"] is False
+    table = robustness_report.markdown([_result(tutor_collisions=0)])
+    assert (
+        "| sensor_noise=0.1 | yes | 0.0200 | 1/2 | 2/2 | 5 / 0 | 0.50 / 0.75 (AABB) | 1/2 / 0/2 |"
+        in table
+    )
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    """One condition, the reference body, run for real at a tiny size (one seed)."""
+    folder = tmp_path_factory.mktemp("robustness")
+    (folder / "tiny.toml").write_text(SMALL_ESN_TOML)
+    (folder / "tiny_cued.toml").write_text(SMALL_CUED_ESN_TOML)
+    setup = robustness.setup_for(
+        load_config(folder / "tiny.toml"),
+        load_config(folder / "tiny_cued.toml"),
+        runs=1,
+        steps=3_000,
+        closed_loop_steps=TUTOR_STEPS,
+        cued_sequence="AABB",
+    )
+    uncued, cued = runs.generate_datasets(
+        None, ["RL", setup.training_sequence], steps=setup.steps, seed=0, workers=1
+    )
+    reference = {"uncued": uncued, "cued": cued}
+    models = {
+        kind: [robustness.train_reference(reference[kind], config, 0, str(folder / f"{kind}.npz"))]
+        for kind, config in (("uncued", setup.config), ("cued", setup.cued_config))
+    }
+    result = robustness.run_condition(Condition(name="reference"), setup, models, reference)
+    return result, models, reference
+
+
+def test_the_tutor_alternates_on_the_reference_body(reference_run):
+    result, _, reference = reference_run
+    assert result.tutor["collisions"] == 0
+    assert len(result.tutor["decisions"]) >= 2 and result.tutor["alternation_accuracy"] == 1.0
+    assert result.tutor_alternates
+    assert result.tutor_data_collisions == reference["uncued"].metadata["collisions"]
+
+
+def test_on_the_reference_body_transfer_and_retrain_are_the_same_esn(reference_run):
+    result, models, _ = reference_run
+    transfer, retrain = result.summaries["transfer"][0], result.summaries["retrain"][0]
+    for key in ("decisions", "collisions", "first_failure_step", "off_course"):
+        assert transfer[key] == retrain[key], key
+    saved = Esn.load(models["uncued"][0].path).metadata["extra"]["open_loop"]["nrmse"]
+    assert result.nrmse_retrained == [saved]
+    found = result.to_dict()
+    assert found["transfer_alternating_runs"] == found["retrain_alternating_runs"]
+    cued = found["cued_sequence_accuracy"]
+    assert cued["per_run"]["transfer"] == cued["per_run"]["retrain"]
+    assert cued["decisions"]["transfer"] == cued["decisions"]["retrain"]
+    assert set(result.logs) == {"transfer", "retrain"}
+
+
 def test_robustness_script_writes_every_condition(tmp_path):
     (tmp_path / "tiny.toml").write_text(SMALL_ESN_TOML)
     (tmp_path / "tiny_cued.toml").write_text(SMALL_CUED_ESN_TOML)
     result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "robustness.py"),
-         "--robots", str(ROOT / "models" / "robots" / "compact.xml"), "--perturb", "mass=1.5",
-         "--sweep", "sensor_noise=0,0.05", "--runs", "1", "--steps", "3000",
-         "--closed-loop-steps", "300", "--config", "tiny.toml", "--cued-config",
-         "tiny_cued.toml", "--workers", "2",
-         "--out", "results/robustness.json", "--rrd", "recordings/robustness.rrd"],
-        capture_output=True, text=True, cwd=tmp_path,
-    )  # fmt: skip
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "robustness.py"),
+            "--robots",
+            str(ROOT / "models" / "robots" / "compact.xml"),
+            "--perturb",
+            "mass=1.5",
+            "--sweep",
+            "sensor_noise=0,0.05",
+            "--runs",
+            "1",
+            "--steps",
+            "3000",
+            "--closed-loop-steps",
+            "300",
+            "--config",
+            "tiny.toml",
+            "--cued-config",
+            "tiny_cued.toml",
+            "--workers",
+            "2",
+            "--out",
+            "results/robustness.json",
+            "--rrd",
+            "recordings/robustness.rrd",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "results" / "robustness.json").read_text())
     names = [c["condition"] for c in report["conditions"]]
     assert names == ["compact", "reference mass=1.5", "sensor_noise=0", "sensor_noise=0.05"]
+    assert [c["sweep"] for c in report["conditions"]] == [
+        None,
+        None,
+        ["sensor_noise", 0.0],
+        ["sensor_noise", 0.05],
+    ]
+    assert report["seeds"] == [0] and report["config"]["units"] == 300
     for condition in report["conditions"]:
-        assert condition["tutor_alternates"] in (True, False)
-        assert 0 <= condition["transfer_alternating_runs"] <= 1
-        assert condition["open_loop_nrmse_retrained"] > 0
+        assert condition["runs"] == 1 and condition["closed_loop_steps"] == 300
         cued = condition["cued_sequence_accuracy"]
         assert cued["sequence"] == "AABB" and len(cued["per_run"]["retrain"]) == 1
-        assert 0.0 <= cued["transfer"] <= 1.0 and 0.0 <= cued["retrain"] <= 1.0
-        assert (
-            0 <= cued["followed_runs"]["retrain"] <= 1 and len(cued["collisions"]["transfer"]) == 1
-        )
-    assert (tmp_path / "results" / "robustness.md").read_text().startswith("# Robustness")
+    markdown = (tmp_path / "results" / "robustness.md").read_text()
+    assert markdown.startswith("# Robustness") and markdown.count("\n| ") == 1 + len(names)
     assert (tmp_path / "results" / "robustness_sweep.png").stat().st_size > 1000
-    paths = set(RrdReader(tmp_path / "recordings" / "robustness.rrd").store().schema()
-                .entity_paths())  # fmt: skip
+    paths = set(
+        RrdReader(tmp_path / "recordings" / "robustness.rrd").store().schema().entity_paths()
+    )
     assert {"/conditions/c0/transfer/maze/robot", "/conditions/c3/retrain/maze/robot"} <= paths
+
+
+def test_bad_input_is_one_line_and_status_2(tmp_path):
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "robustness.py"),
+            "--cued-sequence",
+            "XYZ",
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "robustness" in result.stderr and not (tmp_path / "r.json").exists()

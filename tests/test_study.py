@@ -14,7 +14,9 @@ from pathlib import Path
 import pytest
 import rerun.chunk as rrc
 
-from robotmaze.experiments import experiment2, study
+from robotmaze.cli import build_parser
+from robotmaze.errors import UsageError
+from robotmaze.experiments import experiment2, paper, study
 
 RERUN_CLI = str(Path(sys.executable).with_name("rerun"))
 
@@ -39,7 +41,7 @@ def tiny_study(tutor_data_50k, cued_data_50k, tmp_path_factory):
 def test_report_has_every_row_of_the_papers_table(tiny_study):
     root, stdout = tiny_study
     report = json.loads((root / "results" / "study.json").read_text())
-    assert [row["key"] for row in report["rows"]] == list(study.PAPER_ROWS)
+    assert [row["key"] for row in report["rows"]] == list(paper.ROWS)
     for row in report["rows"]:
         assert row["paper"] and row["ours"] and row["note"], row
     e1, e2, a = report["experiment1"], report["experiment2"], report["analysis"]
@@ -55,7 +57,7 @@ def test_report_has_every_row_of_the_papers_table(tiny_study):
     assert all(Path(f).is_file() for f in a["figures"])
     assert report["size"]["name"] == "custom" and report["timings"]["total_s"] > 0
     markdown = (root / "results" / "study.md").read_text()
-    for title in study.ROW_TITLES.values():
+    for title in (row.title for row in paper.ROWS.values()):
         assert title in markdown and title in stdout
 
 
@@ -101,3 +103,41 @@ def test_bad_input_is_one_line_and_status_2(args, message, tmp_path):
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and message in result.stderr, result.stderr
     assert not (tmp_path / "s.json").exists()
+
+
+def test_quick_and_full_are_read():
+    parser = build_parser()
+    assert parser.parse_args(["study"]).size == "quick"
+    assert parser.parse_args(["study", "--quick"]).size == "quick"
+    assert parser.parse_args(["study", "--full"]).size == "full"
+    assert study.SIZES["full"].uncued_runs == study.SIZES["full"].cued_runs == 50
+    assert (study.SIZES["quick"].uncued_runs, study.SIZES["quick"].cued_runs) == (4, 2)
+
+
+def test_study_size_takes_names_not_positions():
+    with pytest.raises(TypeError):
+        study.StudySize("quick", 50_000, 4, 2, 7_000, 7_200)
+    with pytest.raises(UsageError, match="cued_runs must be >= 1"):
+        study.StudySize(
+            name="x", steps=1, uncued_runs=1, cued_runs=0, closed_loop_steps=1, analysis_steps=1
+        )
+
+
+def test_the_papers_numbers_are_quoted_from_one_table():
+    rows = paper.ROWS
+    assert rows["open_loop_uncued"].claim == (
+        "NRMSE 0.0171 (var 5.4e-6), R2 0.9962 (var 1.0e-6), 50 runs"
+    )
+    assert rows["open_loop_cued"].claim == (
+        "NRMSE 0.0050 (var 1.2e-7), R2 0.9997 (var 2.0e-9), 50 runs"
+    )
+    assert rows["decoding_states"].claim == "SVM 1.0, KNN 1.0"
+    assert rows["decoding_sensors"].claim == "SVM 0.57, KNN 0.43"
+    assert paper.UNCUED_OPEN_LOOP.markdown_rows() == [
+        "| paper, mean over 50 runs | 0.0171 | - | 0.9962 |",
+        "| paper, variance | 5.4e-06 | - | 1.0e-06 |",
+    ]
+    assert paper.CUED_OPEN_LOOP.markdown_rows(blank_columns=1)[1] == (
+        "| paper, variance | 1.2e-07 | - | 2.0e-09 | - |"
+    )
+    assert paper.UNCUED_OPEN_LOOP.to_dict()["nrmse"] == {"mean": 0.0171, "var": 5.4466e-06}

@@ -11,7 +11,6 @@ import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from matplotlib.figure import Figure
 
@@ -49,9 +48,9 @@ def experiment(
     out: str | os.PathLike = "results/robustness.json",
     rrd: str | os.PathLike = "recordings/robustness.rrd",
     progress: bool = True,
-) -> dict[str, Any]:
+) -> list[ConditionResult]:
     """Checks every input, runs the table (`robustness.run`; no cued ESNs for an empty
-    `cued_sequence`) and writes its files; returns the results JSON.
+    `cued_sequence`) and writes its files; returns the conditions' results.
 
     Raises:
       UsageError: on a robot file that breaks the contract, a bad config, sequence or
@@ -82,7 +81,7 @@ def experiment(
     write_text(out.with_suffix(".md"), markdown(results))
     figure(results, out.with_name("robustness_sweep.png"))
     write_recording(results, rrd)
-    return report
+    return results
 
 
 def _cued_cells(result: ConditionResult) -> str:
