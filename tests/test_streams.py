@@ -56,6 +56,8 @@ def test_flags() -> None:
     assert parse(["--connect", "9000"]).connect == "rerun+http://127.0.0.1:9000/proxy"
     url = "rerun+http://10.0.0.2:9876/proxy"
     assert streams.Live.from_args(parse(["--connect", url, "--headless"])).connect == url
+    assert parse(["--serve"]).serve == streams.DEFAULT_PORT
+    assert streams.Live.from_args(parse(["--serve", "9100"])) == streams.Live(serve=9100)
     with pytest.raises(SystemExit):
         parse(["--connect", "localhost"])
     with pytest.raises(UsageError):
@@ -107,40 +109,107 @@ def _received_rows(path: pathlib.Path, entity: str) -> int:
     return sum(c.to_record_batch().num_rows for c in chunks)
 
 
+def _viewer_env(tmp_path: pathlib.Path) -> dict[str, str]:
+    """An environment in which the rerun CLI keeps its state in `tmp_path`, analytics off."""
+    home = tmp_path / "home"
+    names = ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME")
+    env = {**os.environ, **{name: str(home / name.lower()) for name in names}}
+    subprocess.run([RERUN_CLI, "analytics", "disable"], env=env, check=True, capture_output=True)
+    return env
+
+
+def _start(command: list[str], env: dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+
+
+def _stop(process: subprocess.Popen, signum: int = signal.SIGTERM) -> None:
+    """Ends a process started by `_start` and its children (its own process group)."""
+    if process.poll() is None:
+        os.killpg(process.pid, signum)
+    process.wait(timeout=30)
+
+
+def _wait_for(condition, what: str, process: subprocess.Popen) -> None:
+    deadline = time.monotonic() + RECEIVE_TIMEOUT_S
+    while not condition():
+        assert process.poll() is None, f"{what}: {process.stderr.read().decode()[-2000:]}"
+        assert time.monotonic() < deadline, what
+        time.sleep(0.3)
+
+
+SERVE_SCRIPT = """
+import argparse, sys
+import robotmaze
+from robotmaze.control.tutor import BraitenbergTutor
+from robotmaze.recording import scene3d, streams
+from robotmaze.recording.rollout_log import write_rollout
+
+parser = argparse.ArgumentParser()
+streams.add_args(parser)
+args = parser.parse_args(sys.argv[1:])
+env = robotmaze.load(seed=0, time_limit=float("inf"))
+log, poses = scene3d.run(env, BraitenbergTutor.for_env(env, seed=0), STEPS, progress=False)
+write_rollout(args.rrd, env.task.layout, log, scene=poses, live=streams.Live.from_args(args))
+print("written", flush=True)
+"""
+
+
+def test_serve_until_ctrl_c(tmp_path: pathlib.Path) -> None:
+    """--serve PORT --headless hosts the run for a viewer (a real `rerun` client here) until
+    Ctrl-C, then writes the file."""
+    env = {**_viewer_env(tmp_path), "MUJOCO_GL": "egl"}
+    port, client_port = _free_port(), _free_port()
+    script = tmp_path / "serve.py"
+    script.write_text(SERVE_SCRIPT.replace("STEPS", str(STEPS)))
+    saved, received = tmp_path / "served.rrd", tmp_path / "received.rrd"
+    command = [
+        sys.executable,
+        str(script),
+        "--serve",
+        str(port),
+        "--headless",
+        "--save",
+        str(saved),
+    ]
+    served = _start(command, env)
+    client = None
+    try:
+        _wait_for(lambda: _listening(port), "the run is not served", served)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        client = _start([RERUN_CLI, "--port", str(client_port), "--save", str(received), url], env)
+        _wait_for(lambda: _received_rows(received, "/maze/robot") == STEPS, "no data", client)
+        assert not saved.exists()  # still serving: the file comes at the end
+        _stop(served, signal.SIGINT)  # Ctrl-C
+        assert served.returncode == 0, served.stderr.read().decode()[-2000:]
+        assert served.stdout.read().decode().strip() == "written"
+    finally:
+        _stop(served)
+        if client is not None:
+            _stop(client)
+    assert "/scene/rays" in rrc.RrdReader(saved).store().schema().entity_paths()
+
+
 def test_headless_connect_to_a_real_server(tmp_path: pathlib.Path, rollout_data) -> None:
     """--headless --connect streams the run to a Rerun server process (and still writes the
     file): the server, `rerun --port P --save FILE`, stores what it receives."""
     layout, log, poses = rollout_data
     port = _free_port()
     received = tmp_path / "received.rrd"
-    home = tmp_path / "home"
-    env = {
-        **os.environ,
-        **{
-            v: str(home / v.lower()) for v in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME")
-        },
-    }
-    subprocess.run([RERUN_CLI, "analytics", "disable"], env=env, check=True, capture_output=True)
-    server = subprocess.Popen(
+    server = _start(
         [RERUN_CLI, "--bind", "127.0.0.1", "--port", str(port), "--save", str(received)],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
-    )  # fmt: skip
+        _viewer_env(tmp_path),
+    )
     try:
-        deadline = time.monotonic() + RECEIVE_TIMEOUT_S
-        while not _listening(port):
-            assert server.poll() is None, server.stderr.read().decode()[-2000:]
-            assert time.monotonic() < deadline, "the server did not start"
-            time.sleep(0.2)
+        _wait_for(lambda: _listening(port), "the server did not start", server)
         args = _parser().parse_args(
             ["--headless", "--connect", str(port), "--save", str(tmp_path / "local.rrd")]
         )
         write_rollout(args.rrd, layout, log, scene=poses, live=streams.Live.from_args(args))
-        while _received_rows(received, "/maze/robot") < STEPS:
-            assert time.monotonic() < deadline, "the server did not receive the run"
-            time.sleep(0.5)
+        _wait_for(lambda: _received_rows(received, "/maze/robot") == STEPS, "no data", server)
     finally:
-        os.killpg(server.pid, signal.SIGTERM)  # the `rerun` entry point runs the binary as a child
-        server.wait(timeout=10)
+        _stop(server)  # the `rerun` entry point runs the binary as a child: the whole group
     assert _received_rows(received, "/scene/rays") == STEPS
     local = rrc.RrdReader(tmp_path / "local.rrd")
     assert len(local.stream().filter(content="/maze/robot").to_chunks()) > 0

@@ -8,8 +8,9 @@ differences: a file is always the default (Rerun's helper spawns a viewer unless
   --spawn                  start a Rerun Viewer and stream into it while the run goes on
   --connect [ADDR]         stream to a running viewer or gRPC server (default `DEFAULT_URL`;
                            a bare port number stands for that port on this machine)
-  --serve                  host a gRPC server (and, unless --headless, open the web viewer);
-                           the command then waits for Ctrl-C before it exits
+  --serve [PORT]           host a gRPC server (default port `DEFAULT_PORT`) and, unless
+                           --headless, open the web viewer on it; the command then waits
+                           for Ctrl-C before it exits (and writes the file)
   --headless               never open a window or a browser
 
 Live sinks come on top of the file (one recording stream, several sinks: `set_sinks`), so a
@@ -45,13 +46,14 @@ class Live:
     Attributes:
       spawn: start a local viewer and stream into it.
       connect: gRPC URL of a viewer or server to stream to, or None.
-      serve: host a gRPC server in this process (viewers connect to it).
+      serve: port of a gRPC server to host in this process (viewers connect to it), or
+        None.
       headless: open no window and no browser.
     """
 
     spawn: bool = False
     connect: str | None = None
-    serve: bool = False
+    serve: int | None = None
     headless: bool = False
 
     def __post_init__(self) -> None:
@@ -64,14 +66,14 @@ class Live:
         return cls(
             spawn=getattr(args, "spawn", False),
             connect=getattr(args, "connect", None),
-            serve=getattr(args, "serve", False),
+            serve=getattr(args, "serve", None),
             headless=getattr(args, "headless", False),
         )
 
     @property
     def enabled(self) -> bool:
         """Whether any live sink is asked for."""
-        return self.spawn or self.connect is not None or self.serve
+        return self.spawn or self.connect is not None or self.serve is not None
 
 
 def _grpc_url(text: str) -> str:
@@ -108,8 +110,9 @@ def add_args(
         help=f"stream to a running viewer or gRPC server (default {DEFAULT_URL})",
     )  # fmt: skip
     live.add_argument(
-        "--serve", action="store_true",
-        help="host a gRPC server (and the web viewer unless --headless); wait for Ctrl-C",
+        "--serve", nargs="?", const=DEFAULT_PORT, default=None, type=int, metavar="PORT",
+        help=f"host a gRPC server (port {DEFAULT_PORT}) and the web viewer unless --headless; "
+        "wait for Ctrl-C",
     )  # fmt: skip
     live.add_argument("--headless", action="store_true", help="open no window or browser")
 
@@ -124,12 +127,13 @@ def live_sinks(live: Live) -> list:
     if live.connect is not None:
         urls.add(live.connect)
     sinks += [rr.GrpcSink(url) for url in sorted(urls)]
-    if live.serve:
-        server = rr.GrpcServerSink(port=DEFAULT_PORT)
+    if live.serve is not None:
+        server = rr.GrpcServerSink(port=live.serve)
         sinks.append(server)
+        uri = server.uri.replace("//0.0.0.0:", "//127.0.0.1:")  # it listens on every interface
         if not live.headless:
-            rr.serve_web_viewer(open_browser=True, connect_to=server.uri)
-        print(f"serving the recording at {server.uri} (Ctrl-C to stop)", file=sys.stderr)
+            rr.serve_web_viewer(open_browser=True, connect_to=uri)
+        print(f"serving the recording at {uri} (Ctrl-C to stop)", file=sys.stderr)
     return sinks
 
 
@@ -171,7 +175,7 @@ def recording_file(
             rec.send_recording_name(recording_name)
             yield rec
             rec.flush()
-            if live.serve:
+            if live.serve is not None:
                 _wait_for_interrupt()
         finally:
             rec.disconnect()  # Closes every sink; the file sink writes its footer.
