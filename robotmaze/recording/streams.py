@@ -137,6 +137,17 @@ def live_sinks(live: Live) -> list:
     return sinks
 
 
+def _flush(rec: rr.RecordingStream, live: Live) -> None:
+    """Flushes every sink. A viewer that cannot be reached is reported, not fatal: the
+    file is still written."""
+    try:
+        rec.flush()
+    except RuntimeError as error:  # Rerun's: "gRPC has been unable to connect for 6s, ..."
+        if not live.enabled:
+            raise
+        print(f"warning: live viewing failed: {error}", file=sys.stderr)
+
+
 def _wait_for_interrupt() -> None:
     """Keeps a served recording available until Ctrl-C."""
     with contextlib.suppress(KeyboardInterrupt):
@@ -174,7 +185,7 @@ def recording_file(
             rec.set_sinks(*sinks, *live_sinks(live), default_blueprint=default_blueprint)
             rec.send_recording_name(recording_name)
             yield rec
-            rec.flush()
+            _flush(rec, live)
             if live.serve is not None:
                 _wait_for_interrupt()
         finally:
