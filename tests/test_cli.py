@@ -1,11 +1,17 @@
 """`robotmaze rollout` end to end: a real rollout, a real .rrd read back, a JSON summary."""
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from rerun.chunk import RrdReader
+
+from robotmaze.cli import build_parser
+
+ROOT = Path(__file__).resolve().parent.parent
 
 STEPS = 900  # Two loops and a bit.
 
@@ -85,3 +91,37 @@ def test_bad_options_exit_2(argv, message, tmp_path):
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_experiment_commands_keep_the_scripts_flags_and_defaults():
+    parser = build_parser()
+    one = parser.parse_args(["experiment1"])
+    assert (one.runs, one.steps, one.closed_loop_steps, one.analysis_steps) == (
+        50, 50_000, 7_000, 7_200
+    )  # fmt: skip
+    assert (one.config, one.seed, one.data, str(one.out), str(one.rrd)) == (
+        "uncued_physics", 0, None, "results/experiment1.json", "recordings/experiment1.rrd"
+    )  # fmt: skip
+    two = parser.parse_args(["experiment2"])
+    assert (two.runs, two.closed_loop_steps, two.config) == (10, 7_000, "cued_physics")
+    assert two.sequences == ["ABAB", "AABB", "AABAABBBABBAABAB", "random"]
+    assert two.control_sequences == ["AABB", "random"]
+    assert parser.parse_args(["experiment2", "--control-sequences"]).control_sequences == []
+    rob = parser.parse_args(["robustness"])
+    assert (rob.runs, rob.closed_loop_steps, rob.cued_sequence) == (2, 4_000, "AABB")
+    assert rob.perturb == ["friction=0.5", "wheel_gain=0.9"]
+    assert rob.sweep == "sensor_noise=0,0.01,0.02,0.04,0.08"
+    assert [Path(r).name for r in rob.robots] == ["compact.xml", "heavy.xml", "reference.xml"]
+    assert one.workers == two.workers == rob.workers == (os.cpu_count() or 1)
+
+
+@pytest.mark.parametrize("script", ["experiment1", "experiment2", "robustness"])
+def test_scripts_are_the_cli(script):
+    """The scripts parse nothing themselves: the CLI's integer check answers."""
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / f"{script}.py"), "--runs", "0"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 2 and "expected a number >= 1, got 0" in result.stderr
+    assert f"robotmaze {script}" in result.stderr and "Traceback" not in result.stderr
+    assert len((ROOT / "scripts" / f"{script}.py").read_text().splitlines()) < 20

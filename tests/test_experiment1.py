@@ -1,6 +1,8 @@
 """Experiment 1 end to end at small sizes: train, drive with the ESN, the experiment script."""
 
+import functools
 import json
+import operator
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +12,7 @@ import pytest
 from conftest import SMALL_ESN_TOML
 from rerun.chunk import RrdReader
 
+from robotmaze.experiments import runs
 from robotmaze.learning import dataset, training
 from robotmaze.reservoir.config import load_config
 from robotmaze.reservoir.network import Esn
@@ -102,3 +105,13 @@ def test_experiment1_script_writes_the_promised_keys(workdir):
     paths = set(RrdReader(workdir / "recordings" / "experiment1.rrd").store().schema()
                 .entity_paths())  # fmt: skip
     assert {"/best/maze/robot", "/worst/maze/robot", "/open_loop/prediction", "/results"} <= paths
+
+
+def test_run_jobs_returns_results_in_job_order_and_reports_each():
+    seen = []
+    jobs = [functools.partial(operator.pow, 2, k) for k in range(6)]
+    found = runs.run_jobs(
+        jobs, workers=2, progress=False, on_result=lambda done: seen.append(len(done))
+    )
+    assert found == [1, 2, 4, 8, 16, 32]
+    assert seen == [1, 2, 3, 4, 5, 6]
