@@ -71,8 +71,10 @@ def _run(robot: str | pathlib.Path, path: pathlib.Path) -> Run:
         xpos.append(env.physics.data.xpos.copy())
         xquat.append(env.physics.data.xquat.copy())
 
-    log, poses = scene3d.run(env, tutor, STEPS, progress=False, observer=observe)
-    write_rollout(path, env.task.layout, log, scene=poses)
+    log = scene3d.run(env, tutor, STEPS, progress=False, observer=observe)
+    model = env.physics.model.ptr
+    write_rollout(path, env.task.layout, log, model=model)  # the poses travel with the log
+    poses = scene3d.BodyPoses.of(log, model)
     return Run(env, log, poses, np.array(xpos), np.array(xquat), rrc.RrdReader(path))
 
 
@@ -243,3 +245,14 @@ def test_blueprint_puts_3d_beside_the_map() -> None:
         spatial = [v for v in views if isinstance(v, rrb.Spatial3DView)]
         assert [str(v.origin) for v in spatial] == ["/runs/a/scene"]
         assert not [v for v in _views(layout("runs/a")) if isinstance(v, rrb.Spatial3DView)]
+
+
+def test_poses_travel_with_the_trajectory(run: Run) -> None:
+    """`scene3d.run` attaches the poses to the trajectory; without a model, or without
+    poses, there is no scene; poses that do not fit the model are refused."""
+    model = run.env.physics.model.ptr
+    assert run.log.body_xpos.shape == (STEPS, len(scene3d.moving_bodies(model)), 3)
+    assert scene3d.BodyPoses.of(Trajectory.empty(3), model) is None
+    other = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    with pytest.raises(ValueError, match="moving bodies"):
+        scene3d.BodyPoses.of(run.log, other)

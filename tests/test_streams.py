@@ -17,7 +17,6 @@ import pytest
 import rerun.chunk as rrc
 
 import robotmaze
-from robotmaze.control import rollout
 from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.errors import UsageError
 from robotmaze.recording import scene3d, streams
@@ -39,10 +38,9 @@ def _parser() -> argparse.ArgumentParser:
 def rollout_data():
     """A short tutor rollout with its bodies' poses."""
     env = robotmaze.load(seed=0, tutor_walls=True, time_limit=float("inf"))
-    recorder = scene3d.BodyRecorder.for_env(env, STEPS)
     tutor = BraitenbergTutor(env.task.robot, CONTROL_TIMESTEP_S)
-    log = rollout.run(env, tutor, STEPS, progress=False, observer=recorder)
-    return env.task.layout, log, recorder.poses()
+    log = scene3d.run(env, tutor, STEPS, progress=False)
+    return env.task.layout, log, scene3d.BodyPoses.of(log, env.physics.model.ptr)
 
 
 def test_flags() -> None:
@@ -150,8 +148,9 @@ parser = argparse.ArgumentParser()
 streams.add_args(parser)
 args = parser.parse_args(sys.argv[1:])
 env = robotmaze.load(seed=0, time_limit=float("inf"))
-log, poses = scene3d.run(env, BraitenbergTutor.for_env(env, seed=0), STEPS, progress=False)
-write_rollout(args.rrd, env.task.layout, log, scene=poses, live=streams.Live.from_args(args))
+log = scene3d.run(env, BraitenbergTutor.for_env(env, seed=0), STEPS, progress=False)
+model, live = env.physics.model.ptr, streams.Live.from_args(args)
+write_rollout(args.rrd, env.task.layout, log, model=model, live=live)
 print("written", flush=True)
 """
 

@@ -52,6 +52,28 @@ class BodyPoses:
     def steps(self) -> int:
         return int(self.xpos.shape[0])
 
+    @classmethod
+    def of(cls, trajectory: Trajectory, model: mujoco.MjModel) -> BodyPoses | None:
+        """The poses `attach` stored in `trajectory` (None if there are none), for `model`,
+        the compiled model the rollout ran.
+
+        Raises:
+          ValueError: when the stored poses do not fit the model's moving bodies.
+        """
+        xpos, xquat = (
+            getattr(trajectory, "body_xpos", None),
+            getattr(trajectory, "body_xquat", None),
+        )
+        if xpos is None or xquat is None:
+            return None
+        bodies = moving_bodies(model)
+        if xpos.shape[1:] != (len(bodies), 3) or xquat.shape[1:] != (len(bodies), 4):
+            raise ValueError(
+                f"body poses of shape {xpos.shape} do not fit the model's "
+                f"{len(bodies)} moving bodies"
+            )
+        return cls(model, bodies, xpos, xquat)
+
 
 class BodyRecorder:
     """`rollout.run` observer: copies the moving bodies' poses at every step.
@@ -91,11 +113,19 @@ class BodyRecorder:
         return BodyPoses(self.model, self.bodies, self.xpos[:n, columns], self.xquat[:n, columns])
 
 
+def attach(trajectory: Trajectory, poses: BodyPoses) -> Trajectory:
+    """Stores the poses' arrays in the trajectory (`body_xpos`, `body_xquat`), so that they
+    travel with it (worker processes, kept runs) and `BodyPoses.of` finds them again; the
+    model stays out (it is large: the recording gets it from the caller). Returns it."""
+    trajectory.body_xpos, trajectory.body_xquat = poses.xpos, poses.xquat
+    return trajectory
+
+
 def run(
     env, policy, steps: int, *, observer: Callable[[int], None] | None = None, **options
-) -> tuple[Trajectory, BodyPoses]:
+) -> Trajectory:
     """`rollout.run` with a `BodyRecorder` attached (called before `observer`, if given):
-    the trajectory and the bodies' poses of the same rollout. `options` go to
+    the trajectory with the bodies' poses attached (`attach`). `options` go to
     `rollout.run` (progress, description)."""
     recorder = BodyRecorder.for_env(env, steps)
 
@@ -105,4 +135,4 @@ def run(
             observer(t)
 
     log = rollout.run(env, policy, steps, observer=observe, **options)
-    return log, recorder.poses()
+    return attach(log, recorder.poses())

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 
+import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -357,19 +358,22 @@ def log_rollout(
     *,
     prefix: str = "",
     description: str = "",
+    model: mujoco.MjModel | None = None,
     scene: BodyPoses | None = None,
     collision_geoms: bool = False,
 ) -> None:
     """Logs one rollout into `rec`, every entity under `prefix` (e.g. "runs/best").
 
     Several rollouts can share one recording under different prefixes; each gets its own map
-    and plots. `description` (markdown) defaults to a one-line summary. With `scene` (the
-    bodies' poses, `scene3d.BodyRecorder`) the 3D scene is logged under `scene`, collision
-    geoms included if `collision_geoms`. The blueprint is not sent here (see
+    and plots. `description` (markdown) defaults to a one-line summary. The 3D scene is
+    logged under `scene` (collision geoms too if `collision_geoms`) when the bodies' poses
+    are known: `scene`, or those a `scene3d.run` rollout carries, given the compiled
+    `model` it ran (`env.physics.model.ptr`). The blueprint is not sent here (see
     `rollout_blueprint`).
     """
     steps = trajectory.steps
     _log_static(rec, layout, trajectory, prefix, description)
+    scene = _poses(trajectory, model, scene)
     if scene is not None:
         scene3d.log_scene(
             rec, layout, trajectory, scene, root=_join(prefix, SCENE), collision=collision_geoms
@@ -436,6 +440,15 @@ def log_rollout(
     _log_events(rec, trajectory, prefix)
 
 
+def _poses(
+    trajectory: Trajectory, model: mujoco.MjModel | None, scene: BodyPoses | None
+) -> BodyPoses | None:
+    """The bodies' poses given, else those the trajectory carries (with `model`)."""
+    if scene is not None or model is None:
+        return scene
+    return BodyPoses.of(trajectory, model)
+
+
 def _log_cue_band(
     rec: rr.RecordingStream, layout: MazeLayout, cues: np.ndarray, prefix: str
 ) -> None:
@@ -469,12 +482,14 @@ def write_rollout(
     description: str = "",
     prefix: str = "",
     recording_id: str | None = None,
+    model: mujoco.MjModel | None = None,
     scene: BodyPoses | None = None,
     live: Live | None = None,
 ) -> None:
     """Writes one rollout, with its default blueprint, to the `.rrd` file at `path` (None:
-    live only), with the 3D scene when `scene` is given, streamed live as `live` asks
-    (`streams.recording_file`)."""
+    live only), with the 3D scene when the poses are known (`model`, `scene`: as
+    `log_rollout`), streamed live as `live` asks (`streams.recording_file`)."""
+    scene = _poses(trajectory, model, scene)
     with recording_file(
         path,
         rollout_blueprint(prefix, maze_size=layout.size, scene=scene is not None),

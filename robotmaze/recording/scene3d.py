@@ -34,6 +34,7 @@ import rerun.blueprint as rrb
 from robotmaze.recording.body_poses import (
     BodyPoses,
     BodyRecorder,
+    attach,
     moving_bodies,
     rangefinder_sites,
     run,
@@ -41,9 +42,10 @@ from robotmaze.recording.body_poses import (
 from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
 from robotmaze.world.trajectory import Trajectory
 
-__all__ = [  # BodyPoses, BodyRecorder and run are re-exported from body_poses
+__all__ = [  # BodyPoses, BodyRecorder, attach and run are re-exported from body_poses
     "BodyPoses",
     "BodyRecorder",
+    "attach",
     "body_path",
     "geom_shape",
     "log_model",
