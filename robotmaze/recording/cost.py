@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 from robotmaze.control import rollout
+from robotmaze.control.body_poses import BodyPoses, BodyRecorder
 from robotmaze.control.tutor import BraitenbergTutor
-from robotmaze.recording.body_poses import BodyPoses, BodyRecorder
 from robotmaze.recording.rollout_log import write_rollout
 from robotmaze.world.task import CONTROL_TIMESTEP_S, load
 

@@ -31,7 +31,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from robotmaze.recording.body_poses import (
+from robotmaze.control.body_poses import (
     BodyPoses,
     BodyRecorder,
     attach,

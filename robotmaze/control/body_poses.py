@@ -1,4 +1,4 @@
-"""The bodies' world poses during a rollout, for the 3D scene (`scene3d`).
+"""The bodies' world poses during a rollout, for the 3D scene (`recording.scene3d`).
 
 `BodyRecorder` is an observer for `rollout.run` (`run` attaches one): at each control step
 it copies the world pose of every moving body of the compiled model, one slice copy per
