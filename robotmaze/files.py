@@ -337,6 +337,14 @@ def atomic_path(
             os.unlink(tmp)
 
 
+def write_bytes(path: PathLike, data: bytes) -> None:
+    """Writes `data` atomically, verified by `path`'s suffix (for example a recording
+    drained from Rerun's memory sink: Python's own writes report a full disk, where
+    Rerun's file sink can hang)."""
+    with atomic_path(path, Path(path).suffix) as tmp:
+        tmp.write_bytes(data)
+
+
 def write_text(path: PathLike, text: str) -> None:
     """Writes `text` (a markdown report, say), atomically."""
     with atomic_path(path, Path(path).suffix) as tmp:
