@@ -29,8 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
         "explicit representations' (reservoir computing in an 8-maze).",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    tools.add_parsers(sub)
-    experiments.add_parsers(sub)
+    for add_parser in (*tools.PARSERS, *experiments.PARSERS):
+        add_parser(sub)
     return parser
 
 

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import inspect
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from robotmaze.cli.arguments import (
     add_output_arguments,
@@ -21,6 +23,15 @@ from robotmaze.experiments import experiment1, experiment2, robustness, robustne
 from robotmaze.experiments.reservoir_analysis import DEFAULT_STEPS as ANALYSIS_STEPS
 from robotmaze.experiments.summaries import format_value
 from robotmaze.learning.dataset import Dataset
+
+T = TypeVar("T")
+
+
+def _call(function: Callable[..., T], args: argparse.Namespace) -> T:
+    """`function` called with the parsed flags named as its parameters (the experiments'
+    library functions take every flag of their command under the same name)."""
+    names = inspect.signature(function).parameters
+    return function(**{name: getattr(args, name) for name in names if hasattr(args, name)})
 
 
 def _open_loop_line(results: dict[str, Any], runs: int) -> str:
@@ -37,19 +48,7 @@ def _seconds(results: dict[str, Any]) -> float:
 
 
 def _cmd_experiment1(args: argparse.Namespace) -> int:
-    results = experiment1.experiment(
-        runs=args.runs,
-        steps=args.steps,
-        closed_loop_steps=args.closed_loop_steps,
-        workers=args.workers,
-        config=args.config,
-        robot=args.robot,
-        seed=args.seed,
-        data=args.data,
-        out=args.out,
-        rrd=args.rrd,
-        analysis_steps=args.analysis_steps,
-    )
+    results = _call(experiment1.experiment, args)
     cl = results["closed_loop"]
     print(
         f"{_open_loop_line(results, cl['runs'])}\n"
@@ -60,19 +59,7 @@ def _cmd_experiment1(args: argparse.Namespace) -> int:
 
 
 def _cmd_experiment2(args: argparse.Namespace) -> int:
-    results = experiment2.experiment(
-        runs=args.runs,
-        steps=args.steps,
-        closed_loop_steps=args.closed_loop_steps,
-        workers=args.workers,
-        sequences=args.sequences,
-        control_sequences=args.control_sequences,
-        config=args.config,
-        robot=args.robot,
-        seed=args.seed,
-        out=args.out,
-        rrd=args.rrd,
-    )
+    results = _call(experiment2.experiment, args)
     print(_open_loop_line(results, len(results["seeds"])))
     for name, row in results["sequences"].items():
         control = results["uncued_control"].get(name)
@@ -86,20 +73,7 @@ def _cmd_experiment2(args: argparse.Namespace) -> int:
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
-    results = robustness_report.experiment(
-        robots=args.robots,
-        perturb=args.perturb,
-        sweep=args.sweep,
-        runs=args.runs,
-        steps=args.steps,
-        closed_loop_steps=args.closed_loop_steps,
-        config=args.config,
-        cued_config=args.cued_config,
-        cued_sequence=args.cued_sequence,
-        workers=args.workers,
-        out=args.out,
-        rrd=args.rrd,
-    )
+    results = _call(robustness_report.experiment, args)
     print(robustness_report.markdown(results))
     return 0
 
@@ -216,20 +190,11 @@ def _add_study(sub: Any) -> None:
         "one report against the paper and one recording",
     )
     size = p.add_mutually_exclusive_group()
-    size.add_argument(
-        "--quick",
-        dest="size",
-        action="store_const",
-        const="quick",
-        help="4 uncued and 2 cued ESNs, a few minutes on 2 cores (the default)",
-    )
-    size.add_argument(
-        "--full",
-        dest="size",
-        action="store_const",
-        const="full",
-        help="the paper's 50 runs of each",
-    )
+    for name, text in (
+        ("quick", "4 uncued and 2 cued ESNs, a few minutes on 2 cores (the default)"),
+        ("full", "the paper's 50 runs of each"),
+    ):
+        size.add_argument(f"--{name}", dest="size", action="store_const", const=name, help=text)
     p.set_defaults(size="quick")
     p.add_argument("--seed", type=int, default=0, help="decides every random choice")
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2)")
@@ -254,9 +219,5 @@ def _add_study(sub: Any) -> None:
     p.set_defaults(func=_cmd_study)
 
 
-def add_parsers(sub: Any) -> None:
-    """Adds experiment1, experiment2, robustness and study to the sub-command parsers."""
-    _add_experiment1(sub)
-    _add_experiment2(sub)
-    _add_robustness(sub)
-    _add_study(sub)
+# Each adds its sub-command's parser (to the sub-parsers of `robotmaze`).
+PARSERS = (_add_experiment1, _add_experiment2, _add_robustness, _add_study)

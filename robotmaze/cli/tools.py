@@ -268,10 +268,5 @@ def _add_check_robot(sub: Any) -> None:
     p.set_defaults(func=_cmd_check_robot)
 
 
-def add_parsers(sub: Any) -> None:
-    """Adds rollout, generate, train, analyse and check-robot to the sub-command parsers."""
-    _add_rollout(sub)
-    _add_generate(sub)
-    _add_train(sub)
-    _add_analyse(sub)
-    _add_check_robot(sub)
+# Each adds its sub-command's parser (to the sub-parsers of `robotmaze`).
+PARSERS = (_add_rollout, _add_generate, _add_train, _add_analyse, _add_check_robot)

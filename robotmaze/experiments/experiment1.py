@@ -155,33 +155,23 @@ def run(
 
     Only the best and the worst run (`score`) keep their rollouts, for the recordings.
     """
-    seeds = [seed + i for i in range(runs)]
-    calls = [
-        functools.partial(
-            run_seed,
-            data,
-            config,
-            s,
-            closed_loop_steps,
-            robot=robot,
-            keep=True,
-            control_sequences=control_sequences,
-            model_dir=model_dir,
-        )
-        for s in seeds
-    ]
-    results = jobs.run_jobs(
-        calls,
-        workers=workers,
-        description=description,
-        progress=progress,
-        on_result=_keep_best_and_worst,
+    job = functools.partial(
+        run_seed,
+        data,
+        config,
+        closed_loop_steps=closed_loop_steps,
+        robot=robot,
+        keep=True,
+        control_sequences=control_sequences,
+        model_dir=model_dir,
     )
-    _keep_best_and_worst(results)
-    return results
+    seeds = range(seed, seed + runs)
+    return jobs.run_seeds(
+        job, seeds, workers=workers, description=description, progress=progress, on_result=_prune
+    )
 
 
-def _keep_best_and_worst(results: list[RunResult]) -> None:
+def _prune(results: list[RunResult]) -> None:
     keep_best(results, score, RunResult.forget_rollouts, worst_too=True)
 
 

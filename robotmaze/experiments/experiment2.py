@@ -139,33 +139,24 @@ def run(
 
     Only the best run (`score`) keeps its rollouts, for the recording.
     """
-    calls = [
-        functools.partial(
-            run_seed,
-            cued_data,
-            uncued_data,
-            seed + i,
-            closed_loop_steps,
-            sequences=sequences,
-            control_sequences=control_sequences,
-            cued_config=config,
-            robot=robot,
-            keep=True,
-        )
-        for i in range(runs)
-    ]
-    results = jobs.run_jobs(
-        calls,
-        workers=workers,
-        description=description,
-        progress=progress,
-        on_result=_keep_best,
+    job = functools.partial(
+        run_seed,
+        cued_data,
+        uncued_data,
+        steps=closed_loop_steps,
+        sequences=sequences,
+        control_sequences=control_sequences,
+        cued_config=config,
+        robot=robot,
+        keep=True,
     )
-    _keep_best(results)
-    return results
+    seeds = range(seed, seed + runs)
+    return jobs.run_seeds(
+        job, seeds, workers=workers, description=description, progress=progress, on_result=_prune
+    )
 
 
-def _keep_best(results: list[RunResult]) -> None:
+def _prune(results: list[RunResult]) -> None:
     keep_best(results, score, RunResult.forget_rollouts)
 
 

@@ -58,6 +58,26 @@ def run_jobs(
     return [done[i] for i in range(len(jobs))]
 
 
+def run_seeds(
+    job: Callable[..., T],
+    seeds: Sequence[int],
+    *,
+    workers: int,
+    description: str = "ESN runs",
+    progress: bool = True,
+    on_result: Callable[[list[T]], None] | None = None,
+) -> list[T]:
+    """`job(seed=s)` for every seed (`run_jobs`), in seed order; `on_result` sees the results
+    after each completes and once more, all of them in seed order, at the end."""
+    calls = [functools.partial(job, seed=s) for s in seeds]
+    results = run_jobs(
+        calls, workers=workers, description=description, progress=progress, on_result=on_result
+    )
+    if on_result is not None:
+        on_result(results)
+    return results
+
+
 def generate_datasets(
     robot: str | None,
     sequences: Sequence[str],

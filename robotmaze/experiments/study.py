@@ -30,13 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze.analysis.figures import write_figures
 from robotmaze.analysis.report import Analysis
 from robotmaze.errors import UsageError
 from robotmaze.experiments import experiment1, experiment2, study_report
 from robotmaze.experiments import runs as jobs
 from robotmaze.experiments.closed_loop import training_sequence
-from robotmaze.experiments.reservoir_analysis import run_analysis
+from robotmaze.experiments.reservoir_analysis import run_analysis, save_figures
 from robotmaze.experiments.study_recording import write_recording
 from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
@@ -128,16 +127,55 @@ def _analyse(
     found = run_analysis(
         best.model_path, steps=size.analysis_steps, robot=robot, seed=best.seed, progress=False
     )
-    figures = write_figures(
-        figures_dir,
-        found.trajectory,
-        found.labels,
-        found.pca_result,
-        found.resolved,
-        found.layout,
-    )
-    found.results["figures"] = [str(p) for p in figures]
+    save_figures(found, figures_dir)
     return found
+
+
+class _Progress:
+    """The study's log lines (`[study  12 s] ...`) and the timing of each part."""
+
+    def __init__(self, show: bool) -> None:
+        self.show = show
+        self.started = self.tick = time.perf_counter()
+        self.timings: dict[str, float] = {}
+
+    def say(self, text: str) -> None:
+        if self.show:
+            print(f"[study {time.perf_counter() - self.started:5.0f} s] {text}", flush=True)
+
+    def done(self, key: str, *, since_start: bool = False) -> None:
+        """Times the part that just ended (from the start of the study, or of the part)."""
+        now = time.perf_counter()
+        self.timings[key] = now - (self.started if since_start else self.tick)
+        self.tick = now
+
+
+def _experiment1(
+    size: StudySize,
+    config: EsnConfig,
+    data: Dataset,
+    figures_dir: str | os.PathLike,
+    clock: _Progress,
+    **common: Any,
+) -> tuple[list[experiment1.RunResult], Analysis]:
+    """Experiment 1 with the control sequences, then the analysis of its best run."""
+    with tempfile.TemporaryDirectory(prefix="robotmaze-study-") as model_dir:
+        clock.say(f"experiment 1: {size.uncued_runs} uncued ESN(s), closed loop and control")
+        uncued = experiment1.run(
+            data,
+            config,
+            runs=size.uncued_runs,
+            control_sequences=CONTROL_SEQUENCES,
+            model_dir=model_dir,
+            description="uncued ESNs",
+            **common,
+        )
+        best = experiment1.best(uncued)
+        clock.done("experiment1_s")
+        clock.say(f"reservoir analysis of the best uncued run (seed {best.seed})")
+        found = _analyse(best, size, common["robot"], figures_dir)
+        clock.done("analysis_s")
+    return uncued, found
 
 
 def run(
@@ -164,13 +202,7 @@ def run(
       UsageError: on a bad config or dataset, or a dataset too short for the configs.
     """
     configs = _configs(uncued_config, cued_config)
-    timings: dict[str, float] = {}
-    started = time.perf_counter()
-
-    def say(text: str) -> None:
-        if progress:
-            print(f"[study {time.perf_counter() - started:5.0f} s] {text}", flush=True)
-
+    clock = _Progress(progress)
     datasets = _datasets(
         size,
         configs,
@@ -178,9 +210,9 @@ def run(
         seed=seed,
         workers=workers,
         robot=robot,
-        say=say,
+        say=clock.say,
     )
-    timings["data_s"] = time.perf_counter() - started
+    clock.done("data_s")
     common = {
         "closed_loop_steps": size.closed_loop_steps,
         "seed": seed,
@@ -188,29 +220,10 @@ def run(
         "robot": robot,
         "progress": progress,
     }
-
-    with tempfile.TemporaryDirectory(prefix="robotmaze-study-") as model_dir:
-        say(f"experiment 1: {size.uncued_runs} uncued ESN(s), closed loop and control")
-        tick = time.perf_counter()
-        uncued = experiment1.run(
-            datasets["uncued"],
-            configs["uncued"],
-            runs=size.uncued_runs,
-            control_sequences=CONTROL_SEQUENCES,
-            model_dir=model_dir,
-            description="uncued ESNs",
-            **common,
-        )
-        best = experiment1.best(uncued)
-        timings["experiment1_s"] = time.perf_counter() - tick
-
-        say(f"reservoir analysis of the best uncued run (seed {best.seed})")
-        tick = time.perf_counter()
-        found = _analyse(best, size, robot, figures_dir)
-        timings["analysis_s"] = time.perf_counter() - tick
-
-    say(f"experiment 2: {size.cued_runs} cued ESN(s) on {', '.join(SEQUENCES)}")
-    tick = time.perf_counter()
+    uncued, found = _experiment1(
+        size, configs["uncued"], datasets["uncued"], figures_dir, clock, **common
+    )
+    clock.say(f"experiment 2: {size.cued_runs} cued ESN(s) on {', '.join(SEQUENCES)}")
     cued = experiment2.run(
         datasets["cued"],
         None,
@@ -221,22 +234,32 @@ def run(
         description="cued ESNs",
         **common,
     )
-    best_cued = experiment2.best(cued)
-    timings["experiment2_s"] = time.perf_counter() - tick
+    clock.done("experiment2_s")
 
     report = _report(size, seed, uncued, cued, found.results, datasets, configs)
-    report["recorded"] = {"uncued_seed": best.seed, "cued_seed": best_cued.seed}
-    timings["total_s"] = time.perf_counter() - started
-    report["timings"] = timings
-
-    say("writing the report and the recording")
-    write_json(out, report)
-    write_text(Path(out).with_suffix(".md"), study_report.markdown(report))
-    write_recording(
-        rrd, found, best, best_cued, datasets["uncued"], report, study_report.markdown(report)
-    )
-    say(f"done: {out}, {Path(out).with_suffix('.md')}, {rrd}")
+    clock.done("total_s", since_start=True)
+    report["timings"] = clock.timings
+    clock.say("writing the report and the recording")
+    _write(report, found, uncued, cued, datasets["uncued"], out, rrd)
+    clock.say(f"done: {out}, {Path(out).with_suffix('.md')}, {rrd}")
     return report
+
+
+def _write(
+    report: dict[str, Any],
+    found: Analysis,
+    uncued: Sequence[experiment1.RunResult],
+    cued: Sequence[experiment2.RunResult],
+    data: Dataset,
+    out: str | os.PathLike,
+    rrd: str | os.PathLike,
+) -> None:
+    """The report's JSON and markdown, and the recording of the best runs."""
+    markdown = study_report.markdown(report)
+    write_json(out, report)
+    write_text(Path(out).with_suffix(".md"), markdown)
+    best, best_cued = experiment1.best(uncued), experiment2.best(cued)
+    write_recording(rrd, found, best, best_cued, data, report, markdown)
 
 
 def _median_gap(runs: Sequence[experiment1.RunResult]) -> float | None:
@@ -283,4 +306,8 @@ def _report(
         "experiment2": exp2,
     }
     report["rows"] = study_report.rows(report)
+    report["recorded"] = {
+        "uncued_seed": experiment1.best(uncued).seed,
+        "cued_seed": experiment2.best(cued).seed,
+    }
     return report
