@@ -1,14 +1,19 @@
 """The dm-control task: the dm_env contract, specs, and what the observations mean."""
 
+import json
+
 import numpy as np
 import pytest
 from absl.testing import absltest
 from dm_env import test_utils
 
 import robotmaze
+from robotmaze.control import rollout
 from robotmaze.control.tutor import BraitenbergTutor
-from robotmaze.world import task
+from robotmaze.errors import UsageError
+from robotmaze.world import robot, task
 from robotmaze.world.maze import TUTOR_WALLS
+from robotmaze.world.variations import Perturbations
 
 
 class ContractTest(test_utils.EnvironmentTestMixin, absltest.TestCase):
@@ -99,3 +104,60 @@ def test_same_seed_same_rollout():
 
     np.testing.assert_array_equal(positions(3), positions(3))
     assert not np.array_equal(positions(3), positions(4))
+
+
+# --- physics that blows up, run lengths --------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "perturbations",
+    [Perturbations(friction=1e300), Perturbations(mass=1e6), Perturbations(mass=1e-6)],
+    ids=["friction=1e300", "mass=1e6", "mass=1e-6"],
+)
+def test_unstable_physics_ends_the_run_cleanly(perturbations):
+    """Out-of-range perturbations (refused by `variations.parse`, built here directly) make
+    MuJoCo diverge: the run stops at that step and says so, instead of a traceback."""
+    env = robotmaze.load(seed=0, time_limit=float("inf"), tutor_walls=True, perturb=perturbations)
+    tutor = BraitenbergTutor(env.task.robot, task.CONTROL_TIMESTEP_S)
+    log = rollout.run(env, tutor, 400, progress=False)
+    blown = rollout.unstable(log)
+    assert blown is not None and "mjWARN" in blown.label
+    assert log.steps == blown.step + 1 < 400
+    summary = rollout.summarize(env, log)
+    assert summary["first_failure_kind"] == "unstable"
+    assert summary["first_failure_step"] == blown.step
+    assert summary["steps"] == log.steps
+    json.dumps(summary, allow_nan=False)
+
+
+def test_a_nan_heading_noise_is_an_unstable_run_not_a_crash():
+    env = robotmaze.load(seed=0, time_limit=float("inf"), tutor_walls=True)
+    tutor = BraitenbergTutor(env.task.robot, task.CONTROL_TIMESTEP_S, heading_noise_rad=np.nan)
+    log = rollout.run(env, tutor, 50, progress=False)
+    assert rollout.first_failure(log) == (0, "unstable")
+
+
+@pytest.mark.parametrize("steps", [0, -5, rollout.MAX_STEPS + 1, 2.5, True])
+def test_run_lengths_are_bounded(steps):
+    env = robotmaze.load(seed=0, time_limit=float("inf"))
+    tutor = BraitenbergTutor(env.task.robot, task.CONTROL_TIMESTEP_S)
+    with pytest.raises(UsageError, match="steps must be"):
+        rollout.run(env, tutor, steps, progress=False)
+
+
+def test_the_contract_check_and_the_task_read_a_robot_file_the_same_way(tmp_path):
+    """One parse: a file `check_robot` accepts is one `load` runs, and what one refuses
+    (here a <frame>, which PyMJCF cannot read) the other refuses with the same words."""
+    reference = robot.shipped_robots()["reference"].read_text()
+    framed = tmp_path / "framed.xml"
+    framed.write_text(
+        reference.replace(
+            '<body name="chassis" childclass="reference">',
+            '<frame><body name="chassis" childclass="reference">',
+        ).replace("</worldbody>", "</frame></worldbody>")
+    )
+    with pytest.raises(robot.RobotContractError) as checked:
+        robot.check_robot(framed)
+    with pytest.raises(robot.RobotContractError) as loaded:
+        robotmaze.load(framed)
+    assert str(checked.value) == str(loaded.value)
