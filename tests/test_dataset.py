@@ -1,5 +1,6 @@
 """Tutor datasets: generation, the .npz round trip, validation, replay, determinism."""
 
+import json
 import subprocess
 import sys
 
@@ -9,6 +10,7 @@ import pytest
 import robotmaze
 from robotmaze.errors import UsageError
 from robotmaze.learning import dataset
+from robotmaze.world.variations import Perturbations
 
 STEPS = 1_200
 
@@ -112,3 +114,55 @@ def test_generate_cli(tmp_path):
         capture_output=True, text=True,
     )  # fmt: skip
     assert bad.returncode == 2 and "must end in .npz" in bad.stderr
+
+
+def _resaved(good, tmp_path, name, **changes):
+    arrays = dict(np.load(good, allow_pickle=False))
+    arrays.update(changes)
+    path = tmp_path / name
+    np.savez(path, **arrays)
+    return path
+
+
+def test_load_refuses_bad_contents(data, tmp_path):
+    good = tmp_path / "good.npz"
+    data.save(good)
+    metadata = json.loads(str(np.load(good)["metadata"]))
+    nan_ranges = data.ranges.copy()
+    nan_ranges[3, 2] = np.nan
+    cases = {
+        "metadata is a list": (
+            {"metadata": np.array(json.dumps([1, 2]))}, "metadata is not a JSON object"
+        ),
+        "metadata is not JSON": ({"metadata": np.array("{nope")}, "unreadable metadata"),
+        "nan": ({"ranges": nan_ranges}, "'ranges' holds NaN"),
+        "loop code": ({"loop": np.full(data.steps, 7, np.uint8)}, "'loop' holds codes"),
+        "event out of range": (
+            {"decision_steps": np.array([data.steps + 5])}, "'decision_steps' are not"
+        ),
+        "steps disagree": (
+            {"metadata": np.array(json.dumps({**metadata, "steps": 3}))}, "metadata says 3"
+        ),
+        "pickled": ({"cues": np.array([None] * data.steps, dtype=object)}, "Python objects"),
+    }  # fmt: skip
+    for name, (changes, message) in cases.items():
+        path = _resaved(good, tmp_path, f"{name}.npz", **changes)
+        with pytest.raises(UsageError, match=message):
+            dataset.Dataset.load(path)
+
+
+def test_generate_checks_its_numbers():
+    with pytest.raises(UsageError, match="seed must be a whole number in"):
+        dataset.generate(steps=10, seed=-1, progress=False)
+    with pytest.raises(UsageError, match="seed must be a whole number in"):
+        dataset.generate(steps=10, seed=2**32, progress=False)
+    for noise in (float("nan"), -1.0, float("inf")):
+        with pytest.raises(UsageError, match="heading noise must be a finite number >= 0"):
+            dataset.generate(steps=10, heading_noise_rad=noise, progress=False)
+    with pytest.raises(UsageError, match="steps must be"):
+        dataset.generate(steps=dataset.MAX_STEPS + 1, progress=False)
+
+
+def test_generate_refuses_to_save_an_unstable_run():
+    with pytest.raises(UsageError, match="physics became unstable at step 0"):
+        dataset.generate(steps=100, perturb=Perturbations(friction=1e300), progress=False)
