@@ -178,6 +178,25 @@ def _experiment1(
     return uncued, found
 
 
+def _experiment2(
+    size: StudySize, config: EsnConfig, data: Dataset, clock: _Progress, **common: Any
+) -> list[experiment2.RunResult]:
+    """Experiment 2 without its control (the uncued ESNs of experiment 1 drove it)."""
+    clock.say(f"experiment 2: {size.cued_runs} cued ESN(s) on {', '.join(SEQUENCES)}")
+    cued = experiment2.run(
+        data,
+        None,
+        runs=size.cued_runs,
+        sequences=SEQUENCES,
+        control_sequences=(),
+        config=config,
+        description="cued ESNs",
+        **common,
+    )
+    clock.done("experiment2_s")
+    return cued
+
+
 def run(
     size: StudySize,
     *,
@@ -223,18 +242,7 @@ def run(
     uncued, found = _experiment1(
         size, configs["uncued"], datasets["uncued"], figures_dir, clock, **common
     )
-    clock.say(f"experiment 2: {size.cued_runs} cued ESN(s) on {', '.join(SEQUENCES)}")
-    cued = experiment2.run(
-        datasets["cued"],
-        None,
-        runs=size.cued_runs,
-        sequences=SEQUENCES,
-        control_sequences=(),
-        config=configs["cued"],
-        description="cued ESNs",
-        **common,
-    )
-    clock.done("experiment2_s")
+    cued = _experiment2(size, configs["cued"], datasets["cued"], clock, **common)
 
     report = _report(size, seed, uncued, cued, found.results, datasets, configs)
     clock.done("total_s", since_start=True)
