@@ -96,7 +96,7 @@ def _refuse_non_regular(path: Path) -> None:
     """Raises UsageError if `path` exists and is not a regular file (or is a symlink)."""
     try:
         mode = os.lstat(path).st_mode
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # Absent (or its parent is a file).
         return
     except OSError as error:
         raise _user_error(path, error) from None
@@ -166,13 +166,14 @@ def check_outputs(*outputs: PathLike | None, inputs: Iterable[PathLike | None] =
     paths = [Path(p) for p in outputs if p is not None]
     sources = [Path(p) for p in inputs if p is not None]
     for index, path in enumerate(paths):
-        _refuse_non_regular(path)
         _check_writable_parent(path)
+        _refuse_non_regular(path)
         for other in paths[:index]:
             if _same_file(path, other):
+                which = "given for two outputs" if path == other else f"the same file as {other}"
                 raise UsageError(
-                    f"output {path} is also given as output {other}: one would overwrite "
-                    "the other; give each output its own path"
+                    f"output {path} is {which}: one would overwrite the other; give each "
+                    "output its own path"
                 )
         for source in sources:
             if _same_file(path, source):

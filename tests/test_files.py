@@ -196,7 +196,9 @@ def test_outputs_that_clash_are_refused(tmp_path):
     link.symlink_to(data)
     hard = tmp_path / "hard.npz"
     os.link(data, hard)
-    with pytest.raises(UsageError, match="also given as output"):
+    with pytest.raises(UsageError, match="given for two outputs"):
+        files.check_outputs(tmp_path / "r.json", tmp_path / "r.json")
+    with pytest.raises(UsageError, match="is the same file as"):
         files.check_outputs(tmp_path / "r.json", tmp_path / "sub" / ".." / "r.json")
     with pytest.raises(UsageError, match="is the input"):
         files.check_outputs(data, inputs=[data])
