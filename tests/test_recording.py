@@ -13,6 +13,9 @@ import pytest
 import rerun as rr
 import rerun.chunk as rrc
 
+import robotmaze
+from robotmaze.control import body_poses
+from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.recording.rollout_log import log_rollout, write_rollout
 from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
 from robotmaze.world.trajectory import NUM_SENSORS, Event, Trajectory
@@ -212,3 +215,19 @@ def test_write_speed(tmp_path: pathlib.Path, layout: MazeLayout) -> None:
     print(f"wrote {steps} steps in {elapsed_s:.2f} s")
     assert elapsed_s < 30.0  # per-step logging would take minutes
     assert len(_temporal_steps(rrc.RrdReader(tmp_path / "long.rrd"), "/maze/robot")) == steps
+
+
+def test_scene_leaves_the_2d_entities_alone(tmp_path: pathlib.Path) -> None:
+    """With the 3D scene (a real rollout, poses recorded), the file holds the same 2D
+    entities as without it, with the same rows, and the scene only under `scene/`."""
+    env = robotmaze.load(seed=0, tutor_walls=True, time_limit=float("inf"))
+    log = body_poses.run(env, BraitenbergTutor.for_env(env, seed=0), 100, progress=False)
+    write_rollout(tmp_path / "flat.rrd", env.task.layout, log)
+    write_rollout(tmp_path / "3d.rrd", env.task.layout, log, model=env.physics.model.ptr)
+    flat, full = (rrc.RrdReader(tmp_path / f"{n}.rrd") for n in ("flat", "3d"))
+    flat_entities = set(flat.store().schema().entity_paths())
+    full_entities = set(full.store().schema().entity_paths())
+    assert {e for e in full_entities if not e.startswith("/scene")} == flat_entities
+    assert "/scene/rays" in full_entities
+    for entity in ("/maze/robot", "/maze/robot/rays", "/sensors"):
+        np.testing.assert_array_equal(_temporal_steps(flat, entity), _temporal_steps(full, entity))
