@@ -34,7 +34,7 @@ class EsnPolicy:
     """
 
     def __init__(self, esn: Esn, robot: RobotParams, control_timestep: float) -> None:
-        """Wraps a fitted ESN; it takes cues as inputs if it was built with 10 inputs."""
+        """Wraps a fitted ESN; it takes cues as inputs if its config is cued (`EsnConfig.cued`)."""
         if not esn.is_fitted:
             raise ValueError("the ESN is not trained: fit it or load a trained model")
         self.esn = esn
