@@ -143,7 +143,15 @@ def test_missing_robot_file_is_refused(tmp_path):
         robot.check_robot("no_such_robot")
 
 
-@pytest.mark.parametrize("case", ["missing", *sorted(BAD_ROBOTS)])
+# Through the CLI (a subprocess each, a few seconds): the original cases, and those where
+# check-robot and rollout used to disagree (NaN passed the check, <frame> failed the run).
+CLI_CASES = [
+    "missing", "seven_rangefinders", "no_right_wheel", "own_free_joint", "broken_xml",
+    "backwards_wheel", "position_actuator", "nan_cutoff", "frame",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("case", CLI_CASES)
 def test_cli_exits_2_with_one_line(case, tmp_path):
     path = tmp_path / f"{case}.xml"
     if case != "missing":
