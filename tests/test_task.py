@@ -161,3 +161,18 @@ def test_the_contract_check_and_the_task_read_a_robot_file_the_same_way(tmp_path
     with pytest.raises(robot.RobotContractError) as loaded:
         robotmaze.load(framed)
     assert str(checked.value) == str(loaded.value)
+
+
+@pytest.mark.parametrize(
+    "start", [(50.0, 2.5, 0.0), (1.5, float("nan"), 0.0), (1.5, 2.5, float("inf")), (1, 2), "ab"]
+)
+def test_a_start_outside_the_maze_is_refused(start):
+    """A closed-loop start read from a model file must be a pose in the maze."""
+    with pytest.raises(UsageError, match="start pose"):
+        robotmaze.load(start=start)
+
+
+def test_a_start_in_the_maze_is_used():
+    env = robotmaze.load(start=(1.5, 2.5, 0.5))
+    x, y, heading = env.reset().observation["pose"]
+    assert (x, y, heading) == pytest.approx((1.5, 2.5, 0.5), abs=1e-3)

@@ -31,7 +31,7 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
-from robotmaze.errors import first_line
+from robotmaze.errors import UsageError, first_line
 from robotmaze.world import variations
 from robotmaze.world.geometry import ray_segment_distances, wrap_angle
 from robotmaze.world.itinerary import NUM_CUES, Itinerary
@@ -194,6 +194,7 @@ class EightMaze(base.Task):
         super().__init__(random=random)
         self.robot = robot
         self.layout = layout
+        start = _checked_start(layout, start)
         self.use_tutor_walls = tutor_walls
         self.use_cues = cues
         self.sequence = sequence
@@ -278,6 +279,34 @@ class EightMaze(base.Task):
     def events(self) -> list[Event]:
         """Stem passes and decisions so far this episode."""
         return self.itinerary.events
+
+
+def _checked_start(
+    layout: MazeLayout, start: tuple[float, float, float] | None
+) -> tuple[float, float, float] | None:
+    """`start` as three floats inside the maze's area (from a model file, say).
+
+    Raises:
+      UsageError: on anything but three finite numbers with (x, y) in the maze.
+    """
+    if start is None:
+        return None
+    try:
+        x, y, heading = (float(value) for value in start)
+    except (TypeError, ValueError):
+        raise UsageError(
+            f"start pose must be (x [m], y [m], heading [rad]), got {start!r}"
+        ) from None
+    xmin = min(zone[0] for zone in layout.zones.values())
+    ymin = min(zone[1] for zone in layout.zones.values())
+    xmax = max(zone[2] for zone in layout.zones.values())
+    ymax = max(zone[3] for zone in layout.zones.values())
+    if not (np.isfinite(heading) and xmin <= x <= xmax and ymin <= y <= ymax):
+        raise UsageError(
+            f"start pose ({x:g}, {y:g}, {heading:g}) is not in the maze: x in [{xmin:g}, "
+            f"{xmax:g}] m, y in [{ymin:g}, {ymax:g}] m and a finite heading are needed"
+        )
+    return x, y, heading
 
 
 def compose(robot: RobotParams) -> tuple[mjcf.RootElement, str]:
