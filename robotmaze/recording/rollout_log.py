@@ -18,7 +18,9 @@ Entity paths (all under `prefix` when one is given):
 - `description` (static markdown);
 - `scene/...`: the 3D MuJoCo scene when the bodies' poses are given (see `scene3d`).
 
-`recording_file` (from `streams`) opens the file and the live sinks.
+`recording_file` (from `streams`) opens the file and the live sinks; the layouts
+(`rollout_view`, `sequence_view`, `map_view`, `maps`, `blueprint`, `rollout_blueprint`)
+live in `rollout_views`; both are importable from here too.
 """
 
 from __future__ import annotations
@@ -28,16 +30,41 @@ import os
 import mujoco
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from robotmaze.recording import scene3d
+from robotmaze.recording.rollout_views import (
+    SCENE,
+    TIMELINE,
+    blueprint,
+    map_view,
+    maps,
+    rollout_blueprint,
+    rollout_view,
+    sequence_view,
+)
+from robotmaze.recording.rollout_views import entity_path as _join
 from robotmaze.recording.scene3d import BodyPoses
 from robotmaze.recording.streams import Live, recording_file
 from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
 from robotmaze.world.trajectory import NUM_SENSORS, Trajectory
 
-TIMELINE = "step"
-SCENE = "scene"  # entity path (below the prefix) of the 3D scene
+__all__ = [  # recording_file and the layouts are re-exported (callers use them from here)
+    "COMMAND_COLOR",
+    "LOOP_COLORS",
+    "ROBOT_COLOR",
+    "SCENE",
+    "TIMELINE",
+    "blueprint",
+    "log_rollout",
+    "map_view",
+    "maps",
+    "recording_file",
+    "rollout_blueprint",
+    "rollout_view",
+    "sequence_view",
+    "write_rollout",
+]
+
 ROBOT_RADIUS_M = 0.1
 HEADING_ARROW_LENGTH_M = 0.15
 WALL_LINE_RADIUS_M = 0.01
@@ -45,7 +72,6 @@ RAY_LINE_RADIUS_M = 0.005
 TUTOR_WALL_LINE_RADIUS_M = 0.02
 TRAIL_LINE_RADIUS_M = 0.01
 DECISION_RADIUS_M = 0.08
-MAP_MARGIN_M = 0.2
 
 WALL_COLOR = (128, 128, 128)
 TRAIL_COLOR = (90, 90, 200, 80)
@@ -72,137 +98,6 @@ SENSOR_COLORS = [
     (228, 26, 28), (255, 127, 0), (200, 180, 0), (77, 175, 74),
     (0, 170, 170), (55, 126, 184), (152, 78, 163), (247, 129, 191),
 ]  # fmt: skip
-
-
-def _join(prefix: str, path: str) -> str:
-    """Entity path `path` placed under `prefix` (no leading slash); `path` may be empty."""
-    return "/".join(part for part in (prefix.strip("/"), path) if part)
-
-
-def _bp(prefix: str, path: str) -> str:
-    """Absolute entity path (or query) for the blueprint."""
-    return "/" + _join(prefix, path)
-
-
-def rollout_view(
-    prefix: str = "",
-    *,
-    maze_size: tuple[float, float] = (3.0, 5.0),
-    name: str | None = None,
-    scene: bool = False,
-) -> rrb.Container:
-    """The layout of one rollout: the map (`map_view`, with the 3D scene beside it when
-    `scene`) on the left, the time series on the right."""
-    maze = maps(prefix, maze_size=maze_size, scene=scene)
-    plots = rrb.Vertical(
-        rrb.TimeSeriesView(name="sensors", origin=_bp(prefix, "sensors")),
-        rrb.TimeSeriesView(name="wheel commands [rad/s]", origin=_bp(prefix, "commands/wheels")),
-        rrb.TimeSeriesView(
-            name="heading [rad]",
-            origin=_bp(prefix, ""),
-            contents=[_bp(prefix, "commands/heading"), _bp(prefix, "pose/heading")],
-        ),
-        rrb.TimeSeriesView(
-            name="cues, events, series",
-            origin=_bp(prefix, ""),
-            contents=[_bp(prefix, "cues"), _bp(prefix, "series/**"), _bp(prefix, "events/**")],
-        ),
-    )
-    texts = rrb.Horizontal(
-        rrb.TextDocumentView(name="description", origin=_bp(prefix, "description")),
-        rrb.TextLogView(name="events", origin=_bp(prefix, "events")),
-    )
-    return rrb.Horizontal(
-        rrb.Vertical(maze, texts, row_shares=[4, 1]),
-        plots,
-        column_shares=[3, 2],
-        name=name or prefix or "rollout",
-    )
-
-
-def map_view(
-    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), name: str = "maze"
-) -> rrb.Spatial2DView:
-    """The 2D map of one rollout: walls, zones, cue band, trail, robot and rays.
-
-    `maze_size` (width, height) [m] sets the initial view bounds. The view's origin is the
-    prefix root so that the y-flip logged at `maze` applies (the 2D view draws +y down).
-    """
-    width, height = maze_size
-    return rrb.Spatial2DView(
-        name=name,
-        origin=_bp(prefix, ""),
-        contents=_bp(prefix, "maze/**"),
-        visual_bounds=rrb.VisualBounds2D(
-            x_range=[-MAP_MARGIN_M, width + MAP_MARGIN_M],
-            y_range=[-height - MAP_MARGIN_M, MAP_MARGIN_M],  # flipped y
-        ),
-    )
-
-
-def maps(
-    prefix: str = "",
-    *,
-    maze_size: tuple[float, float] = (3.0, 5.0),
-    name: str = "maze",
-    scene: bool = False,
-) -> rrb.View | rrb.Container:
-    """The 2D map, and with `scene` the 3D scene (`scene3d.scene_view`) beside it."""
-    flat = map_view(prefix, maze_size=maze_size, name=name)
-    if not scene:
-        return flat
-    return rrb.Horizontal(
-        flat, scene3d.scene_view(_bp(prefix, SCENE), maze_size=maze_size, name=f"3D {name}")
-    )
-
-
-def sequence_view(
-    prefix: str = "",
-    *,
-    maze_size: tuple[float, float] = (3.0, 5.0),
-    name: str | None = None,
-    scene: bool = False,
-) -> rrb.Container:
-    """One rollout against a requested sequence: the map (cue band lit while a cue is on;
-    the 3D scene beside it when `scene`), x and y over time (the paper's figure 7), and the
-    requested letter against the decisions taken (+1 L, -1 R) with the cues."""
-    return rrb.Vertical(
-        maps(prefix, maze_size=maze_size, name=f"maze: {name or prefix}", scene=scene),
-        rrb.TimeSeriesView(
-            name="x and y [m]",
-            origin=_bp(prefix, ""),
-            contents=[_bp(prefix, "pose/x"), _bp(prefix, "pose/y")],
-        ),
-        rrb.TimeSeriesView(
-            name="requested (+1 L, -1 R), decisions, cues",
-            origin=_bp(prefix, ""),
-            contents=[
-                _bp(prefix, "series/requested"),
-                _bp(prefix, "events/decisions"),
-                _bp(prefix, "cues"),
-            ],
-        ),
-        row_shares=[3, 1, 1],
-        name=name or prefix or "rollout",
-    )
-
-
-def blueprint(*views: rrb.Container | rrb.View) -> rrb.Blueprint:
-    """A blueprint with `views` as tabs (one view: no tabs), panels folded away."""
-    root = views[0] if len(views) == 1 else rrb.Tabs(*views)
-    return rrb.Blueprint(
-        root,
-        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-    )
-
-
-def rollout_blueprint(
-    prefix: str = "", *, maze_size: tuple[float, float] = (3.0, 5.0), scene: bool = False
-) -> rrb.Blueprint:
-    """The default blueprint of a one-rollout recording (see `rollout_view`)."""
-    return blueprint(rollout_view(prefix, maze_size=maze_size, scene=scene))
 
 
 def _log_static(
