@@ -68,6 +68,13 @@ def add_run_arguments(
     p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1)
 
 
+def add_esn_arguments(p: argparse.ArgumentParser, *, config: str, config_help: str) -> None:
+    """The ESN config, the robot and the seed of the data and of the first ESN."""
+    p.add_argument("--config", default=config, help=config_help)
+    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--seed", type=int, default=0, help="data seed and first ESN seed")
+
+
 def add_output_arguments(p: argparse.ArgumentParser, name: str) -> None:
     """--out results/NAME.json and --rrd recordings/NAME.rrd."""
     p.add_argument("--out", type=Path, default=Path(f"results/{name}.json"))

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from robotmaze.cli.arguments import (
+    add_esn_arguments,
     add_output_arguments,
     add_run_arguments,
     non_negative_int,
@@ -121,11 +122,9 @@ def _add_experiment1(sub: Any) -> None:
         description=experiment1.__doc__.split("\n\n")[0],
     )
     add_run_arguments(p, runs=50, closed_loop_steps=7_000)
-    p.add_argument(
-        "--config", default="uncued_physics", help="ESN preset or TOML file (default: tuned)"
+    add_esn_arguments(
+        p, config="uncued_physics", config_help="ESN preset or TOML file (default: tuned)"
     )
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
-    p.add_argument("--seed", type=int, default=0, help="data seed and first ESN seed")
     p.add_argument("--data", type=Path, help="use this dataset instead of generating one")
     add_output_arguments(p, "experiment1")
     p.add_argument(
@@ -156,9 +155,7 @@ def _add_experiment2(sub: Any) -> None:
         default=list(experiment2.DEFAULT_CONTROL_SEQUENCES),
         help="requested sequences for the uncued control (none: skip the control)",
     )
-    p.add_argument("--config", default=experiment2.CUED_CONFIG, help="cued ESN preset or TOML file")
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
-    p.add_argument("--seed", type=int, default=0, help="data seed and first ESN seed")
+    add_esn_arguments(p, config=experiment2.CUED_CONFIG, config_help="cued ESN preset or TOML file")
     add_output_arguments(p, "experiment2")
     p.set_defaults(func=_cmd_experiment2)
 
