@@ -24,8 +24,9 @@ __version__ = "0.1.0"  # Before the imports below: lower modules record it in th
 # Headless rendering; dm_control reads this when it is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from robotmaze.control.body_poses import run
 from robotmaze.control.esn_policy import EsnPolicy, esn_closed_loop, load_esn_policy
-from robotmaze.control.rollout import run, summarize
+from robotmaze.control.rollout import summarize
 from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.errors import UsageError
 from robotmaze.files import write_json
@@ -56,5 +57,13 @@ def write_recording(
     name: str = "rollout",
     description: str = "",
 ) -> None:
-    """Writes a rollout of `env` to the Rerun file `path` (atomically), with its layout."""
-    write_rollout(path, env.task.layout, trajectory, recording_name=name, description=description)
+    """Writes a rollout of `env` to the Rerun file `path` (atomically), with its layout,
+    and the 3D scene when the rollout recorded its bodies' poses (`robotmaze.run`)."""
+    write_rollout(
+        path,
+        env.task.layout,
+        trajectory,
+        recording_name=name,
+        description=description,
+        model=env.physics.model.ptr,
+    )

@@ -7,6 +7,8 @@ Rows (microseconds per control step unless said otherwise):
   reservoir      `Esn.step` (1400 units, paper preset) vs a bare scipy CSR `W @ x` + `Win @ u`
   closed loop    ESN policy + `env.step` vs the sum of the two floors
   logging        writing a rollout's .rrd (columns) per step, for a `--steps` rollout
+  recording      the same with the 3D scene (body recorder included) against the rollout,
+                 with the bytes per 1000 steps with and without it (`recording.cost`)
   fit            `Esn.fit` on `--fit-steps` steps (seconds) vs the reservoir run alone
 """
 
@@ -49,6 +51,7 @@ def main() -> int:
     from robotmaze.control.esn_policy import EsnPolicy
     from robotmaze.control.tutor import BraitenbergTutor
     from robotmaze.files import write_json
+    from robotmaze.recording import cost
     from robotmaze.recording import rollout_log as recording
     from robotmaze.reservoir.config import load_config
     from robotmaze.reservoir.network import Esn
@@ -117,6 +120,14 @@ def main() -> int:
         written = time.perf_counter() - start
     rows["logging"] = {"ours_us": written / args.steps * 1e6,
                        "rollout_us": simulated / args.steps * 1e6}  # fmt: skip
+
+    # Recording: with and without the 3D scene, sizes and time against the rollout.
+    measured = cost.measure(args.steps)
+    rows["recording"] = {
+        "ours_us": measured["write_3d_us"] + measured["recorder_us"],
+        "rollout_us": measured["rollout_us"],
+        **{k: v for k, v in measured.items() if k != "rollout_us"},
+    }
 
     # Fit: a full-length fit against running the reservoir alone over the same steps.
     long_config = dataclasses.replace(config, train_steps=args.fit_steps)

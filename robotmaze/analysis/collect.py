@@ -12,7 +12,7 @@ import os
 import numpy as np
 from dm_control.rl import control
 
-from robotmaze.control import rollout
+from robotmaze.control import body_poses
 from robotmaze.control.esn_policy import EsnPolicy
 from robotmaze.errors import UsageError
 from robotmaze.reservoir.network import Esn
@@ -64,7 +64,7 @@ def collect(
     def record(t: int) -> None:
         states[t] = model.state
 
-    trajectory = rollout.run(
+    trajectory = body_poses.run(  # the bodies' poses too, for the 3D scene
         env, policy, steps, progress=progress, description="analysis", observer=record
     )
     trajectory.series["esn/heading"] = trajectory.heading_command.copy()

@@ -31,6 +31,7 @@ class Analysis:
       pca_result: `pca.pca` of its states (with the (T, 3) "projection").
       resolved: `decoding.time_resolved` per "<classifier>_<source>".
       layout: the maze it ran in.
+      model: the compiled MuJoCo model it ran (for the recording's 3D scene), or None.
     """
 
     results: dict[str, Any]
@@ -39,6 +40,7 @@ class Analysis:
     pca_result: dict[str, Any]
     resolved: dict[str, TimeResolved]
     layout: MazeLayout
+    model: Any = None
 
 
 def markdown(results: dict[str, Any]) -> str:

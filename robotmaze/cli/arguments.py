@@ -10,6 +10,8 @@ import argparse
 import os
 from pathlib import Path
 
+from robotmaze.recording import streams
+
 
 def _whole_number(text: str, low: int) -> int:
     try:
@@ -76,6 +78,7 @@ def add_esn_arguments(p: argparse.ArgumentParser, *, config: str, config_help: s
 
 
 def add_output_arguments(p: argparse.ArgumentParser, name: str) -> None:
-    """--out results/NAME.json and --rrd recordings/NAME.rrd."""
+    """--out results/NAME.json, --save/--rrd recordings/NAME.rrd and the live-viewing flags
+    (`recording.streams`)."""
     p.add_argument("--out", type=Path, default=Path(f"results/{name}.json"))
-    p.add_argument("--rrd", type=Path, default=Path(f"recordings/{name}.rrd"))
+    streams.add_args(p, default=Path(f"recordings/{name}.rrd"), path_type=Path)

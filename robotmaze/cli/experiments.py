@@ -24,15 +24,20 @@ from robotmaze.experiments import experiment1, experiment2, robustness, robustne
 from robotmaze.experiments.reservoir_analysis import DEFAULT_STEPS as ANALYSIS_STEPS
 from robotmaze.experiments.summaries import format_value
 from robotmaze.learning.dataset import Dataset
+from robotmaze.recording import streams
 
 T = TypeVar("T")
 
 
 def _call(function: Callable[..., T], args: argparse.Namespace) -> T:
     """`function` called with the parsed flags named as its parameters (the experiments'
-    library functions take every flag of their command under the same name)."""
+    library functions take every flag of their command under the same name; the
+    live-viewing flags go as one `live`)."""
     names = inspect.signature(function).parameters
-    return function(**{name: getattr(args, name) for name in names if hasattr(args, name)})
+    values = {name: getattr(args, name) for name in names if hasattr(args, name)}
+    if "live" in names:
+        values["live"] = streams.Live.from_args(args)
+    return function(**values)
 
 
 def _open_loop_line(results: dict[str, Any], runs: int) -> str:
@@ -104,6 +109,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
         rrd=args.rrd,
         figures_dir=args.figures,
         progress=not args.quiet,
+        live=streams.Live.from_args(args),
     )
     print()
     for row in report["rows"]:
@@ -197,7 +203,7 @@ def _add_study(sub: Any) -> None:
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2)")
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     p.add_argument("--out", default="results/study.json", help="report JSON (and .md beside)")
-    p.add_argument("--rrd", default="recordings/study.rrd", help="recording path")
+    streams.add_args(p, default="recordings/study.rrd")
     p.add_argument("--figures", default="results/study", help="folder for the PNG figures")
     p.add_argument("--data", help="uncued tutor dataset .npz to use instead of generating")
     p.add_argument("--cued-data", help="cued tutor dataset .npz to use instead of generating")

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from robotmaze.cli.arguments import add_world_arguments, npz_path, positive_int
-from robotmaze.control import rollout
+from robotmaze.control import body_poses, rollout
 from robotmaze.control.esn_policy import load_esn_policy
 from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.errors import UsageError
@@ -18,6 +18,7 @@ from robotmaze.experiments import reservoir_analysis as analysis
 from robotmaze.files import write_json
 from robotmaze.learning import dataset, training
 from robotmaze.recording import rollout_log as recording
+from robotmaze.recording import streams
 from robotmaze.world.itinerary import resolve_sequence
 from robotmaze.world.robot import check_robot
 from robotmaze.world.task import load
@@ -47,7 +48,9 @@ def _rollout_env(args: argparse.Namespace) -> tuple[Any, Any, bool]:
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
     env, policy, tutor_walls = _rollout_env(args)
-    log = rollout.run(env, policy, args.steps, progress=not args.quiet, description=args.controller)
+    log = body_poses.run(
+        env, policy, args.steps, progress=not args.quiet, description=args.controller
+    )
     if args.controller == "esn":
         log.series["esn/heading"] = log.heading_command.copy()
     summary = rollout.summarize(
@@ -66,6 +69,8 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         log,
         recording_name=f"{args.controller} on {env.task.robot.name}",
         description=_describe(summary),
+        model=env.physics.model.ptr,
+        live=streams.Live.from_args(args),
     )
     summary_path = Path(args.summary) if args.summary else rrd.with_suffix(".json")
     write_json(summary_path, summary)
@@ -86,7 +91,8 @@ def _describe(summary: dict) -> str:
     return (
         f"# robotmaze rollout: {summary['controller']} on {summary['robot']}\n\n"
         "The robot drives the figure-eight maze (MuJoCo physics). Left: the map with the "
-        "robot, its 8 rangefinder rays and the tutor walls while they are on; right: the "
+        "robot, its 8 rangefinder rays and the tutor walls while they are on, and beside it "
+        "the same in 3D (the MuJoCo bodies, wheels turning); right: the "
         "sensor values, wheel commands and headings on the `step` timeline. "
         "L = top loop, R = bottom loop.\n\n| key | value |\n|---|---|\n" + rows + "\n"
     )
@@ -147,6 +153,7 @@ def _cmd_analyse(args: argparse.Namespace) -> int:
         robot=args.robot,
         seed=args.seed,
         progress=not args.quiet,
+        live=streams.Live.from_args(args),
     )
     d, p = results["decoding"], results["pca"]
     print(
@@ -194,7 +201,7 @@ def _add_rollout(sub: Any) -> None:
     p.add_argument("--model", help="ESN model .npz (from `robotmaze train`) for --controller esn")
     p.add_argument("--steps", type=positive_int, default=10_000, help="control steps")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rrd", help="recording path (default recordings/CONTROLLER.rrd)")
+    streams.add_args(p, save_help="recording path (default recordings/CONTROLLER.rrd)")
     p.add_argument("--summary", help="JSON summary path (default: the .rrd path with .json)")
     p.add_argument(
         "--tutor-walls",
@@ -252,7 +259,7 @@ def _add_analyse(sub: Any) -> None:
     p.add_argument(
         "--steps", type=positive_int, default=analysis.DEFAULT_STEPS, help="closed-loop steps"
     )
-    p.add_argument("--rrd", help="also write a Rerun recording here")
+    streams.add_args(p, save_help="also write a Rerun recording here")
     p.add_argument("--out", default="results/analysis.json", help="results JSON path")
     p.add_argument("--figures", default="results", help="folder for the PNG figures")
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze.control import rollout
+from robotmaze.control import body_poses, rollout
 from robotmaze.control.esn_policy import esn_closed_loop
 from robotmaze.experiments.summaries import follows
 from robotmaze.reservoir.network import Esn
@@ -78,7 +78,7 @@ def drive(
     env, policy = esn_closed_loop(
         model, robot, start=start, seed=seed, sequence=sequence, perturb=perturb
     )
-    log = rollout.run(env, policy, steps, progress=False)
+    log = body_poses.run(env, policy, steps, progress=False)  # poses for the 3D scene
     log.series["esn/heading"] = log.heading_command.copy()
     summary = rollout.summarize(env, log, seed=seed)
     summary["alternates"] = summary["first_failure_step"] is None

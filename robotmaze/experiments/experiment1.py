@@ -36,6 +36,7 @@ from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.training import train
 from robotmaze.recording import rollout_log as recording
+from robotmaze.recording.streams import Live
 from robotmaze.reservoir.config import EsnConfig, load_config
 from robotmaze.world.maze import MazeLayout
 from robotmaze.world.task import load
@@ -263,10 +264,12 @@ def experiment(
     out: str | os.PathLike = "results/experiment1.json",
     rrd: str | os.PathLike = "recordings/experiment1.rrd",
     analysis_steps: int = 7_200,
+    live: Live | None = None,
 ) -> dict[str, Any]:
     """`robotmaze experiment1`: the tutor dataset (generated from `seed`, or the file
     `data`), `runs` ESNs (`run`), the reservoir analysis of the best one (skipped for
-    `analysis_steps` 0), and the results JSON, its markdown table and the recording.
+    `analysis_steps` 0), and the results JSON, its markdown table and the recording
+    (streamed live too as `live` asks).
 
     Raises:
       UsageError: on a bad config or dataset, or a dataset too short for the config.
@@ -303,8 +306,9 @@ def experiment(
             results["analysis"] = _analyse(top, analysis_steps, out, rrd, robot)
     write_json(out, results)
     write_text(out.with_suffix(".md"), markdown_table(results))
-    layout = load(robot).task.layout
-    write_recording(rrd, layout, top, worst(found), tutor_data, results)
+    env = load(robot)
+    layout, model = env.task.layout, env.physics.model.ptr
+    write_recording(rrd, layout, top, worst(found), tutor_data, results, model=model, live=live)
     return results
 
 
@@ -329,20 +333,27 @@ def write_recording(
     worst: RunResult,
     data: Dataset,
     results: dict[str, Any],
+    *,
+    model: Any = None,
+    live: Live | None = None,
 ) -> None:
-    """`recordings/experiment1.rrd`: the best and worst closed loops, the open-loop
-    prediction against the target, and the table, each in its own tab."""
+    """`recordings/experiment1.rrd`: the best and worst closed loops (in 3D too, given the
+    compiled `model`), the open-loop prediction against the target, and the table, each in
+    its own tab; streamed live as `live` asks."""
     train_steps = results["config"]["train_steps"]
+    scene = model is not None
     views = [
-        recording.rollout_view("best", maze_size=layout.size, name=f"best run (seed {best.seed})"),
         recording.rollout_view(
-            "worst", maze_size=layout.size, name=f"worst run (seed {worst.seed})"
+            "best", maze_size=layout.size, name=f"best run (seed {best.seed})", scene=scene
+        ),
+        recording.rollout_view(
+            "worst", maze_size=layout.size, name=f"worst run (seed {worst.seed})", scene=scene
         ),
         rrb.TimeSeriesView(name="open loop (best run)", origin="/open_loop"),
         rrb.TextDocumentView(name="results", origin="/results"),
     ]
     with recording.recording_file(
-        str(path), recording.blueprint(*views), recording_name="experiment 1"
+        str(path), recording.blueprint(*views), recording_name="experiment 1", live=live
     ) as rec:
         for prefix, run in (("best", best), ("worst", worst)):
             summary = run.closed_loop
@@ -355,6 +366,7 @@ def write_recording(
                 f"{summary['steps']} steps. Decisions `{summary['decisions'] or '-'}`, "
                 f"collisions {summary['collisions']}, first failure step "
                 f"{summary['first_failure_step']}.",
+                model=model,
             )
         steps = np.arange(train_steps, data.steps)
         time_column = [rr.TimeColumn(recording.TIMELINE, sequence=steps)]

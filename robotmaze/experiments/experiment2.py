@@ -42,6 +42,7 @@ from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.training import train
 from robotmaze.recording import rollout_log as recording
+from robotmaze.recording.streams import Live
 from robotmaze.reservoir.config import EsnConfig, load_config
 from robotmaze.world.itinerary import NUM_CUES, RANDOM
 from robotmaze.world.maze import MazeLayout
@@ -236,10 +237,11 @@ def experiment(
     seed: int = 0,
     out: str | os.PathLike = "results/experiment2.json",
     rrd: str | os.PathLike = "recordings/experiment2.rrd",
+    live: Live | None = None,
 ) -> dict[str, Any]:
     """`robotmaze experiment2`: the cued tutor dataset (and, for the control, the plain
     alternation), `runs` seeds (`run`), and the results JSON, its markdown table and the
-    recording of the best run.
+    recording of the best run (streamed live too as `live` asks).
 
     Raises:
       UsageError: on an invalid sequence, a config that is not cued, or too few steps.
@@ -280,7 +282,8 @@ def experiment(
     results["recorded_seed"] = top.seed
     write_json(out, results)
     write_text(out.with_suffix(".md"), markdown_table(results))
-    write_recording(rrd, load(robot).task.layout, top, results)
+    env = load(robot)
+    write_recording(rrd, env.task.layout, top, results, model=env.physics.model.ptr, live=live)
     return results
 
 
@@ -342,9 +345,11 @@ def log_runs(
     trajectories: dict[str, Trajectory],
     summaries: dict[str, dict[str, dict[str, Any]]],
     root: str = "",
+    model: Any = None,
 ) -> None:
     """Logs rollouts keyed "cued/SEQ" or "uncued/SEQ" under `root`, each described by its
-    summary (`summaries[kind][SEQ]`): what was requested, what was taken."""
+    summary (`summaries[kind][SEQ]`): what was requested, what was taken; in 3D too given
+    the compiled `model`."""
     for key, trajectory in trajectories.items():
         kind, name = key.split("/")
         summary = summaries[kind][name]
@@ -357,39 +362,55 @@ def log_runs(
             f"Requested `{summary['requested']}`, taken `{summary['decisions_taken']}`: "
             f"accuracy {format_value(summary['sequence_accuracy'])}, collisions "
             f"{summary['collisions']}.",
+            model=model,
         )
 
 
-def _pair(run: RunResult, layout: MazeLayout, names: Sequence[str], title: str) -> Any:
+FIGURE_7_TAB = "cued ESN: ABAB and random (figure 7)"
+
+
+def _pair(
+    run: RunResult, layout: MazeLayout, names: Sequence[str], title: str, scene: bool = False
+) -> Any:
     """Side-by-side sequence views of the rollouts of `names` that were kept, or None."""
     present = [n for n in names if n in run.trajectories]
     if not present:
         return None
     return rrb.Horizontal(
-        *(recording.sequence_view(n, maze_size=layout.size, name=n) for n in present),
+        *(recording.sequence_view(n, maze_size=layout.size, name=n, scene=scene) for n in present),
         name=title,
     )
 
 
 def write_recording(
-    path: str | os.PathLike, layout: MazeLayout, run: RunResult, results: dict[str, Any]
+    path: str | os.PathLike,
+    layout: MazeLayout,
+    run: RunResult,
+    results: dict[str, Any],
+    *,
+    model: Any = None,
+    live: Live | None = None,
 ) -> None:
     """`recordings/experiment2.rrd`: the paper's figure 7 (x and y over time for ABAB and a
     random sequence) beside the map with the cue band lit, the uncued control next to the
-    cued ESN on AABB, and the results table, each in its own tab."""
+    cued ESN on AABB, and the results table, each in its own tab; the maps in 3D too given
+    the compiled `model`; streamed live as `live` asks."""
     others = [f"cued/{n}" for n in results["sequences"] if n not in ("ABAB", RANDOM, "AABB")]
+    scene = model is not None
     tabs = [
-        _pair(run, layout, ["cued/ABAB", f"cued/{RANDOM}"], "cued ESN: ABAB and random (figure 7)"),
-        _pair(run, layout, ["cued/AABB", "uncued/AABB"], "AABB: cued ESN vs uncued control"),
-        _pair(run, layout, others, "cued ESN: other sequences"),
+        _pair(run, layout, ["cued/ABAB", f"cued/{RANDOM}"], FIGURE_7_TAB, scene),
+        _pair(run, layout, ["cued/AABB", "uncued/AABB"], "AABB: cued ESN vs uncued control", scene),
+        _pair(run, layout, others, "cued ESN: other sequences", scene),
         rrb.TextDocumentView(name="results", origin="/results"),
     ]
     with recording.recording_file(
         str(path),
         recording.blueprint(*(t for t in tabs if t is not None)),
         recording_name="experiment 2",
+        live=live,
     ) as rec:
-        log_runs(rec, layout, run.trajectories, {"cued": run.cued, "uncued": run.uncued})
+        summaries = {"cued": run.cued, "uncued": run.uncued}
+        log_runs(rec, layout, run.trajectories, summaries, model=model)
         rec.log(
             "results",
             rr.TextDocument(markdown_table(results), media_type=rr.MediaType.MARKDOWN),

@@ -26,6 +26,7 @@ from robotmaze.analysis.report import PAPER, Analysis
 from robotmaze.control import rollout
 from robotmaze.files import write_json
 from robotmaze.recording.analysis_log import write_recording
+from robotmaze.recording.streams import Live
 from robotmaze.reservoir.network import Esn
 
 __all__ = ["DEFAULT_STEPS", "Analysis", "analyse", "run_analysis", "save_figures"]
@@ -52,6 +53,7 @@ def analyse(
     robot: str | os.PathLike | None = None,
     seed: int = 0,
     progress: bool = True,
+    live: Live | None = None,
 ) -> dict[str, Any]:
     """Runs a model's closed loop and analyses its reservoir: PCA, decoding, timing.
 
@@ -63,6 +65,8 @@ def analyse(
       figures_dir: where the PNG figures `analysis.figures.FIGURES` go; None for none.
       robot, seed: as `robotmaze.load`.
       progress: show the closed loop's progress bar.
+      live: stream the recording to a viewer too (`recording.streams`); with it the
+        recording is made even without `rrd`.
 
     Returns:
       `run_analysis(...).results`, with the figures written listed under "figures".
@@ -76,9 +80,9 @@ def analyse(
         tick = time.perf_counter()
         save_figures(found, figures_dir)
         timings["figures_s"] = time.perf_counter() - tick
-    if rrd is not None:
+    if rrd is not None or (live is not None and live.enabled):
         tick = time.perf_counter()
-        write_recording(rrd, found)
+        write_recording(rrd, found, live=live)
         timings["recording_s"] = time.perf_counter() - tick
     timings["total_s"] += sum(timings.get(k, 0.0) for k in ("figures_s", "recording_s"))
     if out is not None:
@@ -140,7 +144,8 @@ def run_analysis(
         "timings": timings,
     }
     timings["total_s"] = time.perf_counter() - started
-    return Analysis(results, trajectory, labels, pca_result, resolved, layout)
+    mj_model = env.physics.model.ptr  # for the recording's 3D scene
+    return Analysis(results, trajectory, labels, pca_result, resolved, layout, mj_model)
 
 
 def save_figures(found: Analysis, figures_dir: str | os.PathLike) -> list[Path]:

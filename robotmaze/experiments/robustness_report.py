@@ -18,10 +18,12 @@ from robotmaze.experiments import robustness
 from robotmaze.experiments.robustness import KINDS, ConditionResult
 from robotmaze.files import atomic_path, write_json, write_text
 from robotmaze.recording import rollout_log as recording
+from robotmaze.recording.streams import Live
 from robotmaze.reservoir.config import load_config
 from robotmaze.world import variations
 from robotmaze.world.itinerary import parse_sequence
 from robotmaze.world.robot import check_robot, shipped_robots
+from robotmaze.world.task import load
 
 DEFAULT_PERTURBATIONS = ("friction=0.5", "wheel_gain=0.9")
 DEFAULT_SWEEP = "sensor_noise=0,0.01,0.02,0.04,0.08"
@@ -48,6 +50,7 @@ def experiment(
     out: str | os.PathLike = "results/robustness.json",
     rrd: str | os.PathLike = "recordings/robustness.rrd",
     progress: bool = True,
+    live: Live | None = None,
 ) -> list[ConditionResult]:
     """Checks every input, runs the table (`robustness.run`; no cued ESNs for an empty
     `cued_sequence`) and writes its files; returns the conditions' results.
@@ -80,7 +83,7 @@ def experiment(
     write_json(out, report)
     write_text(out.with_suffix(".md"), markdown(results))
     figure(results, out.with_name("robustness_sweep.png"))
-    write_recording(results, rrd)
+    write_recording(results, rrd, live=live)
     return results
 
 
@@ -150,17 +153,26 @@ def figure(results: Sequence[ConditionResult], path: Path) -> None:
         fig.savefig(tmp, format="png", dpi=FIGURE_DPI)
 
 
-def write_recording(results: Sequence[ConditionResult], path: str | os.PathLike) -> None:
-    """One rollout view per condition and kind (`conditions/c<i>/<kind>`)."""
+def write_recording(
+    results: Sequence[ConditionResult], path: str | os.PathLike, *, live: Live | None = None
+) -> None:
+    """One rollout view per condition and kind (`conditions/c<i>/<kind>`), the 3D scene
+    beside each map (the condition's body, perturbations applied); streamed live as `live`
+    asks."""
     views, parts = [], []
     for i, result in enumerate(results):
+        condition = result.condition
+        model = load(condition.robot, perturb=condition.perturb).physics.model.ptr
         for kind, log in result.logs.items():
             prefix = f"conditions/c{i}/{kind}"
-            name = f"{result.condition.name}: {kind}"
-            views.append(recording.rollout_view(prefix, maze_size=result.layout.size, name=name))
-            parts.append((prefix, log, result.layout, name))
+            name = f"{condition.name}: {kind}"
+            size = result.layout.size
+            views.append(recording.rollout_view(prefix, maze_size=size, name=name, scene=True))
+            parts.append((prefix, log, result.layout, name, model))
     with recording.recording_file(
-        path, recording.blueprint(*views), recording_name="robustness"
+        path, recording.blueprint(*views), recording_name="robustness", live=live
     ) as rec:
-        for prefix, log, layout, name in parts:
-            recording.log_rollout(rec, layout, log, prefix=prefix, description=f"# {name}")
+        for prefix, log, layout, name, model in parts:
+            recording.log_rollout(
+                rec, layout, log, prefix=prefix, description=f"# {name}", model=model
+            )

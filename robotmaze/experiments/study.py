@@ -39,6 +39,7 @@ from robotmaze.experiments.reservoir_analysis import run_analysis, save_figures
 from robotmaze.experiments.study_recording import write_recording
 from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
+from robotmaze.recording.streams import Live
 from robotmaze.reservoir.config import EsnConfig, load_config
 
 
@@ -211,6 +212,7 @@ def run(
     rrd: str | os.PathLike = "recordings/study.rrd",
     figures_dir: str | os.PathLike = "results/study",
     progress: bool = True,
+    live: Live | None = None,
 ) -> dict[str, Any]:
     """Runs the study and writes its report, figures and recording; returns the report.
 
@@ -248,7 +250,7 @@ def run(
     clock.done("total_s", since_start=True)
     report["timings"] = clock.timings
     clock.say("writing the report and the recording")
-    _write(report, found, uncued, cued, datasets["uncued"], out, rrd)
+    _write(report, found, uncued, cued, datasets["uncued"], out, rrd, live)
     clock.say(f"done: {out}, {Path(out).with_suffix('.md')}, {rrd}")
     return report
 
@@ -261,13 +263,15 @@ def _write(
     data: Dataset,
     out: str | os.PathLike,
     rrd: str | os.PathLike,
+    live: Live | None = None,
 ) -> None:
-    """The report's JSON and markdown, and the recording of the best runs."""
+    """The report's JSON and markdown, and the recording of the best runs (streamed live
+    too as `live` asks)."""
     markdown = study_report.markdown(report)
     write_json(out, report)
     write_text(Path(out).with_suffix(".md"), markdown)
     best, best_cued = experiment1.best(uncued), experiment2.best(cued)
-    write_recording(rrd, found, best, best_cued, data, report, markdown)
+    write_recording(rrd, found, best, best_cued, data, report, markdown, live=live)
 
 
 def _median_gap(runs: Sequence[experiment1.RunResult]) -> float | None:

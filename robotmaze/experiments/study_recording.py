@@ -21,6 +21,7 @@ from robotmaze.experiments import experiment1, experiment2
 from robotmaze.learning.dataset import Dataset
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording.analysis_log import TRUTH_COLOR, decoding_view, log_analysis, pca_view
+from robotmaze.recording.streams import Live
 from robotmaze.world.itinerary import RANDOM
 
 EXPERIMENT2_SHOWN = (f"cued/{RANDOM}", "cued/AABB", "uncued/AABB")  # The first tab's order.
@@ -34,14 +35,21 @@ def write_recording(
     data: Dataset,
     report: dict[str, Any],
     markdown: str,
+    *,
+    live: Live | None = None,
 ) -> None:
-    """Writes the study's recording (see `study_blueprint`); `markdown` is the report."""
+    """Writes the study's recording (see `study_blueprint`; the 3D scenes from the
+    analysis's model); `markdown` is the report; streamed live as `live` asks."""
     layout = found.layout
     projection = np.asarray(found.pca_result["projection"])
     cloud = (projection.min(axis=0), projection.max(axis=0))
     trajectories = {**best_cued.trajectories, **best.control_trajectories}
+    scene = found.model is not None
     with recording.recording_file(
-        path, study_blueprint(layout.size, cloud, sorted(trajectories)), recording_name="study"
+        path,
+        study_blueprint(layout.size, cloud, sorted(trajectories), scene=scene),
+        recording_name="study",
+        live=live,
     ) as rec:
         log_analysis(rec, found, prefix="experiment1")
         # On `step` from 0, beside the closed loop (step 0 = the first held-out step).
@@ -62,6 +70,7 @@ def write_recording(
             trajectories,
             {"cued": best_cued.cued, "uncued": best.control},
             root="experiment2",
+            model=found.model,
         )
         rec.log(
             "results",
@@ -71,11 +80,16 @@ def write_recording(
         )
 
 
-def _sequences_tab(maze_size: tuple[float, float], rollouts: Sequence[str], name: str) -> Any:
+def _sequences_tab(
+    maze_size: tuple[float, float], rollouts: Sequence[str], name: str, scene: bool = False
+) -> Any:
     return rrb.Horizontal(
         *(
             recording.sequence_view(
-                f"experiment2/{p}", maze_size=maze_size, name=p.replace("/", " ESN, ")
+                f"experiment2/{p}",
+                maze_size=maze_size,
+                name=p.replace("/", " ESN, "),
+                scene=scene,
             )
             for p in rollouts
         ),
@@ -87,6 +101,8 @@ def study_blueprint(
     maze_size: tuple[float, float],
     cloud: tuple[np.ndarray, np.ndarray],
     rollouts: Sequence[str],
+    *,
+    scene: bool = False,
 ) -> Any:
     """Tabs: experiment 1 (the map with robot and rays, the sensors, the ESN against the
     tutor, the PCA cloud with the live state, the decoding), experiment 2 (each requested
@@ -116,10 +132,12 @@ def study_blueprint(
     others = [p for p in rollouts if p not in shown]
     tabs = [
         exp1,
-        _sequences_tab(maze_size, shown, "experiment 2: cues make it explicit"),
+        _sequences_tab(maze_size, shown, "experiment 2: cues make it explicit", scene),
         rrb.TextDocumentView(name="report", origin="/results"),
     ]
     if others:
-        tabs.append(_sequences_tab(maze_size, others, "experiment 2: more sequences"))
-    tabs.append(recording.rollout_view("experiment1/run", maze_size=maze_size, name="rollout"))
+        tabs.append(_sequences_tab(maze_size, others, "experiment 2: more sequences", scene))
+    tabs.append(
+        recording.rollout_view("experiment1/run", maze_size=maze_size, name="rollout", scene=scene)
+    )
     return recording.blueprint(*tabs)

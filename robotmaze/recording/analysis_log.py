@@ -21,6 +21,7 @@ from robotmaze.analysis.labels import signed
 from robotmaze.analysis.pca import PROJECTION_DIMS
 from robotmaze.analysis.report import Analysis, markdown
 from robotmaze.recording import rollout_log as recording
+from robotmaze.recording.streams import Live
 
 CURRENT_COLOR = recording.ROBOT_COLOR
 TRUTH_COLOR = (160, 160, 160)
@@ -36,13 +37,16 @@ PLOT_WINDOW_STEPS = (-1_500, 300)  # Steps around the time cursor shown in the p
 
 
 def analysis_blueprint(
-    maze_size: tuple[float, float], cloud: tuple[np.ndarray, np.ndarray] | None = None
+    maze_size: tuple[float, float],
+    cloud: tuple[np.ndarray, np.ndarray] | None = None,
+    *,
+    scene: bool = False,
 ) -> rrb.Blueprint:
     """The map, the PCA cloud and the predictions side by side (`analysis_view`); the
-    rollout and the results in further tabs."""
+    rollout (with the 3D scene when `scene`) and the results in further tabs."""
     return recording.blueprint(
         analysis_view(maze_size, cloud),
-        recording.rollout_view("run", maze_size=maze_size, name="rollout"),
+        recording.rollout_view("run", maze_size=maze_size, name="rollout", scene=scene),
         rrb.TextDocumentView(name="results", origin="/results"),
     )
 
@@ -117,12 +121,18 @@ def _eye(cloud: tuple[np.ndarray, np.ndarray]) -> rrb.EyeControls3D:
     )
 
 
-def write_recording(path: str | os.PathLike, found: Analysis) -> None:
+def write_recording(
+    path: str | os.PathLike | None, found: Analysis, *, live: Live | None = None
+) -> None:
     """A Rerun recording of the analysis (blueprint: `analysis_blueprint`; entities: see
-    `log_analysis`)."""
+    `log_analysis`), to `path` and the live sinks of `live` (`recording.streams`)."""
     cloud = _cloud(found)
+    scene = found.model is not None and found.trajectory.body_xpos is not None
     with recording.recording_file(
-        path, analysis_blueprint(found.layout.size, cloud), recording_name="reservoir analysis"
+        path,
+        analysis_blueprint(found.layout.size, cloud, scene=scene),
+        recording_name="reservoir analysis",
+        live=live,
     ) as rec:
         log_analysis(rec, found)
 
@@ -145,7 +155,9 @@ def log_analysis(rec: rr.RecordingStream, found: Analysis, prefix: str = "") -> 
     trajectory, results = found.trajectory, found.results
     report = markdown(results)
     run = _under(prefix, "run")[1:]
-    recording.log_rollout(rec, found.layout, trajectory, prefix=run, description=report)
+    recording.log_rollout(
+        rec, found.layout, trajectory, prefix=run, description=report, model=found.model
+    )
     _log_pca(rec, found, prefix)
     _log_decoding(rec, found, prefix)
     start, stop = found.resolved["svm_states"].window

@@ -56,6 +56,9 @@ class Trajectory:
       events: stem passes and decisions in step order.
       series: extra named scalar series of length T (for example "esn/output"),
         logged under their names.
+      body_xpos, body_xquat: (T, B, 3) and (T, B, 4) world poses (MuJoCo's xpos, xquat)
+        of the model's moving bodies, for the 3D scene; None unless recorded
+        (`control.body_poses.run`).
     """
 
     pose: np.ndarray
@@ -70,6 +73,8 @@ class Trajectory:
     sensor_angles: np.ndarray = dataclasses.field(default_factory=lambda: _PAPER_ANGLES.copy())
     events: list[Event] = dataclasses.field(default_factory=list)
     series: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    body_xpos: np.ndarray | None = None
+    body_xquat: np.ndarray | None = None
 
     @classmethod
     def empty(cls, steps: int, num_tutor_walls: int = 4) -> Trajectory:
