@@ -11,19 +11,28 @@ robustness, the study); `arguments` the argument types and groups they share.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from collections.abc import Callable, Sequence
 
 from robotmaze.cli import experiments, tools
 from robotmaze.errors import UsageError
+from robotmaze.files import Terminated, handle_termination
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it.
 
 
+class _Parser(argparse.ArgumentParser):
+    """Parse errors as one line (no usage block), exit status 2; sub-parsers inherit it."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="robotmaze",
         description="A physically simulated reproduction of 'From implicit learning to "
         "explicit representations' (reservoir computing in an 8-maze).",
@@ -36,6 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `robotmaze` console script (and of the scripts in `scripts/`)."""
+    handle_termination()  # SIGTERM/SIGHUP unwind like Ctrl-C: temporary files removed.
+    # MuJoCo's warnings reach absl's log; an unstable run is reported once, below.
+    logging.getLogger("absl").setLevel(logging.ERROR)
     args = build_parser().parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
@@ -43,6 +55,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as error:
         print(f"robotmaze {args.command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"robotmaze {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as interrupt:
+        print(f"robotmaze {args.command}: {interrupt or 'interrupted'}", file=sys.stderr)
+        return 128 + interrupt.signum if isinstance(interrupt, Terminated) else EXIT_INTERRUPTED

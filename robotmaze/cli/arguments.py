@@ -8,9 +8,32 @@ from __future__ import annotations
 
 import argparse
 import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+from robotmaze.control.rollout import MAX_STEPS
+from robotmaze.errors import UsageError, check_nonnegative, check_seed
 from robotmaze.recording import streams
+
+
+def _argument(check: Callable[[str], Any]) -> Callable[[str], Any]:
+    """An argparse type from a check that raises UsageError (its message, one line)."""
+
+    def parse(text: str) -> Any:
+        try:
+            return check(text)
+        except UsageError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+
+    parse.__name__ = check.__name__
+    return parse
+
+
+# A seed in [0, 2**32) (numpy's RandomState), for every --seed.
+seed = _argument(check_seed)
+# A finite std >= 0 [rad], for --heading-noise (rollout and generate alike).
+noise_rad = _argument(lambda text: check_nonnegative(text, "--heading-noise", "rad"))
 
 
 def _whole_number(text: str, low: int) -> int:
@@ -31,6 +54,16 @@ def positive_int(text: str) -> int:
 def non_negative_int(text: str) -> int:
     """A whole number >= 0 (0: skip that part)."""
     return _whole_number(text, 0)
+
+
+def steps(text: str) -> int:
+    """A run length in [1, MAX_STEPS] (1,000,000 steps: 14 h of simulated time)."""
+    value = positive_int(text)
+    if value > MAX_STEPS:
+        raise argparse.ArgumentTypeError(
+            f"expected at most {MAX_STEPS:,} steps (14 h of simulated time), got {value:,}"
+        )
+    return value
 
 
 def npz_path(text: str) -> Path:
@@ -65,8 +98,8 @@ def add_run_arguments(
     """What every multi-run experiment takes: how many runs, of which length, on how many
     worker processes (default: one per core), from which seed, on which robot."""
     p.add_argument("--runs", type=positive_int, default=runs, help=runs_help)
-    p.add_argument("--steps", type=positive_int, default=50_000, help="tutor dataset length")
-    p.add_argument("--closed-loop-steps", type=positive_int, default=closed_loop_steps)
+    p.add_argument("--steps", type=steps, default=50_000, help="tutor dataset length")
+    p.add_argument("--closed-loop-steps", type=steps, default=closed_loop_steps)
     p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1)
 
 
@@ -74,7 +107,7 @@ def add_esn_arguments(p: argparse.ArgumentParser, *, config: str, config_help: s
     """The ESN config, the robot and the seed of the data and of the first ESN."""
     p.add_argument("--config", default=config, help=config_help)
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
-    p.add_argument("--seed", type=int, default=0, help="data seed and first ESN seed")
+    p.add_argument("--seed", type=seed, default=0, help="data seed and first ESN seed")
 
 
 def add_output_arguments(p: argparse.ArgumentParser, name: str) -> None:

@@ -19,10 +19,13 @@ from robotmaze.cli.arguments import (
     add_run_arguments,
     non_negative_int,
     positive_int,
+    seed,
+    steps,
 )
 from robotmaze.experiments import experiment1, experiment2, robustness, robustness_report, study
 from robotmaze.experiments.reservoir_analysis import DEFAULT_STEPS as ANALYSIS_STEPS
 from robotmaze.experiments.summaries import format_value
+from robotmaze.files import check_outputs
 from robotmaze.learning.dataset import Dataset
 from robotmaze.recording import streams
 
@@ -53,7 +56,14 @@ def _seconds(results: dict[str, Any]) -> float:
     return results["timings"]["generate_s"] + results["timings"]["runs_s"]
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """The report (JSON and markdown beside it) and the recording, before any work."""
+    out = Path(args.out)
+    check_outputs(out, out.with_suffix(".md"), args.rrd, inputs=[getattr(args, "data", None)])
+
+
 def _cmd_experiment1(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     results = _call(experiment1.experiment, args)
     cl = results["closed_loop"]
     print(
@@ -65,6 +75,7 @@ def _cmd_experiment1(args: argparse.Namespace) -> int:
 
 
 def _cmd_experiment2(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     results = _call(experiment2.experiment, args)
     print(_open_loop_line(results, len(results["seeds"])))
     for name, row in results["sequences"].items():
@@ -79,12 +90,15 @@ def _cmd_experiment2(args: argparse.Namespace) -> int:
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     results = _call(robustness_report.experiment, args)
     print(robustness_report.markdown(results))
     return 0
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    check_outputs(out, out.with_suffix(".md"), args.rrd, inputs=[args.data, args.cued_data])
     size = study.SIZES[args.size]
     overrides = {
         "steps": args.steps,
@@ -199,7 +213,7 @@ def _add_study(sub: Any) -> None:
     ):
         size.add_argument(f"--{name}", dest="size", action="store_const", const=name, help=text)
     p.set_defaults(size="quick")
-    p.add_argument("--seed", type=int, default=0, help="decides every random choice")
+    p.add_argument("--seed", type=seed, default=0, help="decides every random choice")
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2)")
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     p.add_argument("--out", default="results/study.json", help="report JSON (and .md beside)")
@@ -209,15 +223,11 @@ def _add_study(sub: Any) -> None:
     p.add_argument("--cued-data", help="cued tutor dataset .npz to use instead of generating")
     p.add_argument("--uncued-config", default="uncued_physics", help="uncued ESN preset or TOML")
     p.add_argument("--cued-config", default="cued_physics", help="cued ESN preset or TOML")
-    p.add_argument("--steps", type=positive_int, help="override: tutor dataset length")
+    p.add_argument("--steps", type=steps, help="override: tutor dataset length")
     p.add_argument("--runs", type=positive_int, help="override: uncued ESN runs")
     p.add_argument("--cued-runs", type=positive_int, help="override: cued ESN runs")
-    p.add_argument(
-        "--closed-loop-steps", type=positive_int, help="override: closed-loop steps per run"
-    )
-    p.add_argument(
-        "--analysis-steps", type=positive_int, help="override: steps of the reservoir analysis"
-    )
+    p.add_argument("--closed-loop-steps", type=steps, help="override: closed-loop steps per run")
+    p.add_argument("--analysis-steps", type=steps, help="override: steps of the reservoir analysis")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_study)
 

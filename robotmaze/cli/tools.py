@@ -9,18 +9,18 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze.cli.arguments import add_world_arguments, npz_path, positive_int
+from robotmaze.cli.arguments import add_world_arguments, noise_rad, npz_path, seed, steps
 from robotmaze.control import body_poses, rollout
 from robotmaze.control.esn_policy import load_esn_policy
 from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.errors import UsageError
 from robotmaze.experiments import reservoir_analysis as analysis
-from robotmaze.files import write_json
+from robotmaze.files import check_outputs, write_json
 from robotmaze.learning import dataset, training
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording import streams
 from robotmaze.world.itinerary import resolve_sequence
-from robotmaze.world.robot import check_robot
+from robotmaze.world.robot import check_robot, resolve
 from robotmaze.world.task import load
 
 
@@ -47,6 +47,9 @@ def _rollout_env(args: argparse.Namespace) -> tuple[Any, Any, bool]:
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
+    rrd = Path(args.rrd or f"recordings/{args.controller}.rrd")
+    summary_path = Path(args.summary) if args.summary else rrd.with_suffix(".json")
+    check_outputs(rrd, summary_path, inputs=[args.model, resolve(args.robot)])
     env, policy, tutor_walls = _rollout_env(args)
     log = body_poses.run(
         env, policy, args.steps, progress=not args.quiet, description=args.controller
@@ -62,7 +65,6 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         model=args.model,
         perturbations=env.task.perturbations.to_dict(),
     )
-    rrd = Path(args.rrd or f"recordings/{args.controller}.rrd")
     recording.write_rollout(
         rrd,
         env.task.layout,
@@ -72,8 +74,13 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         model=env.physics.model.ptr,
         live=streams.Live.from_args(args),
     )
-    summary_path = Path(args.summary) if args.summary else rrd.with_suffix(".json")
     write_json(summary_path, summary)
+    blown = rollout.unstable(log)
+    if blown is not None:  # Saved up to there, and said in one line: exit status 2.
+        raise UsageError(
+            f"the physics became unstable at step {blown.step} ({blown.label}); the run "
+            f"stops there: {summary_path} (first_failure_kind unstable) and {rrd}"
+        )
     accuracy = summary["sequence_accuracy"]
     print(
         f"{summary['steps']} steps, {summary['collisions']} collisions, "
@@ -100,6 +107,7 @@ def _describe(summary: dict) -> str:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     out = args.out
+    check_outputs(out, inputs=[resolve(args.robot)])
     data, _ = dataset.generate(
         args.robot,
         sequence=resolve_sequence(args.sequence, args.seed),
@@ -121,6 +129,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     out = args.out
+    check_outputs(out, out.with_suffix(".json"), inputs=[args.data, args.config])
     model, result = training.train_file(args.data, args.config, args.seed)
     model.save(out, extra=result["extra"])
     report = {
@@ -144,6 +153,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_analyse(args: argparse.Namespace) -> int:
+    check_outputs(args.out, args.rrd, inputs=[args.model])
     results = analysis.analyse(
         args.model,
         steps=args.steps,
@@ -199,8 +209,8 @@ def _add_rollout(sub: Any) -> None:
         help="the Braitenberg tutor (with tutor walls) or a trained ESN (without them)",
     )
     p.add_argument("--model", help="ESN model .npz (from `robotmaze train`) for --controller esn")
-    p.add_argument("--steps", type=positive_int, default=10_000, help="control steps")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=steps, default=10_000, help="control steps")
+    p.add_argument("--seed", type=seed, default=0)
     streams.add_args(p, save_help="recording path (default recordings/CONTROLLER.rrd)")
     p.add_argument("--summary", help="JSON summary path (default: the .rrd path with .json)")
     p.add_argument(
@@ -211,7 +221,7 @@ def _add_rollout(sub: Any) -> None:
     )
     p.add_argument(
         "--heading-noise",
-        type=float,
+        type=noise_rad,
         default=0.0,
         help="std of noise on the heading sent to the wheels each step [rad]",
     )
@@ -221,11 +231,11 @@ def _add_rollout(sub: Any) -> None:
 
 def _add_generate(sub: Any) -> None:
     p = sub.add_parser("generate", help="record a tutor dataset (.npz) for training an ESN")
-    p.add_argument("--steps", type=positive_int, default=dataset.DEFAULT_STEPS)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=steps, default=dataset.DEFAULT_STEPS)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument(
         "--heading-noise",
-        type=float,
+        type=noise_rad,
         default=dataset.DEFAULT_HEADING_NOISE_RAD,
         help="std of noise on the heading sent to the wheels each step [rad]",
     )
@@ -244,7 +254,7 @@ def _add_train(sub: Any) -> None:
         "its cued twin for experiment 2; uncued, cued: the paper's table; uncued_code: the "
         "authors' code) or a TOML file",
     )
-    p.add_argument("--seed", type=int, default=0, help="decides every reservoir matrix")
+    p.add_argument("--seed", type=seed, default=0, help="decides every reservoir matrix")
     p.add_argument(
         "--out", required=True, type=npz_path, help="model .npz path (a .json report beside it)"
     )
@@ -256,14 +266,12 @@ def _add_analyse(sub: Any) -> None:
         "analyse", help="PCA of the reservoir and decoding of the next decision (closed loop)"
     )
     p.add_argument("--model", required=True, help="ESN model .npz from `robotmaze train`")
-    p.add_argument(
-        "--steps", type=positive_int, default=analysis.DEFAULT_STEPS, help="closed-loop steps"
-    )
+    p.add_argument("--steps", type=steps, default=analysis.DEFAULT_STEPS, help="closed-loop steps")
     streams.add_args(p, save_help="also write a Rerun recording here")
     p.add_argument("--out", default="results/analysis.json", help="results JSON path")
     p.add_argument("--figures", default="results", help="folder for the PNG figures")
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_analyse)
 

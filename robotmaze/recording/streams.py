@@ -32,7 +32,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from robotmaze.errors import UsageError
-from robotmaze.files import atomic_path
+from robotmaze.files import atomic_path, check_outputs, write_bytes
 
 DEFAULT_PORT = 9876  # Rerun's
 DEFAULT_URL = f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy"
@@ -144,7 +144,7 @@ def _flush(rec: rr.RecordingStream, live: Live) -> None:
         rec.flush()
     except RuntimeError as error:  # Rerun's: "gRPC has been unable to connect for 6s, ..."
         if not live.enabled:
-            raise
+            raise UsageError(f"cannot write the recording: {error}") from None
         print(f"warning: live viewing failed: {error}", file=sys.stderr)
 
 
@@ -178,6 +178,22 @@ def recording_file(
     if path is None and not live.enabled:
         raise UsageError("a recording needs a file (--save PATH) or a live sink")
     rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4())
+    if path is not None and not live.enabled:
+        # A file only: Rerun writes to memory and Python writes the file, so a full disk is
+        # one UsageError (Rerun 0.41's file sink hangs in flush/disconnect once its writer
+        # thread has failed); `files.write_bytes` checks the footer before the rename.
+        check_outputs(path)
+        memory = rec.memory_recording()
+        try:
+            rec.send_blueprint(default_blueprint, make_active=True, make_default=True)
+            rec.send_recording_name(recording_name)
+            yield rec
+            rec.flush()
+            data = memory.drain_as_bytes()
+        finally:
+            rec.disconnect()
+        write_bytes(path, data)
+        return
     target = atomic_path(path, ".rrd") if path is not None else contextlib.nullcontext()
     with target as tmp:
         try:

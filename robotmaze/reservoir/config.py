@@ -235,7 +235,7 @@ def load_config(name_or_path: str | Path) -> EsnConfig:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise UsageError(f"{path}: unreadable ESN config ({first_line(error)})") from error
     base_name = data.pop("preset", "uncued")
-    if base_name not in PRESETS:
+    if not isinstance(base_name, str) or base_name not in PRESETS:
         raise UsageError(
             f"{path}: ESN config key 'preset' must be one of {', '.join(PRESETS)}, "
             f"got {base_name!r}"
