@@ -3,59 +3,141 @@
 Experiments 1 and 2, the robustness table and the study each run many independent jobs (one
 ESN seed, one tutor dataset, one condition) and collect them as they complete, with a progress
 bar counting them. `run_jobs` is that loop, written once; a job is a picklable callable
-without arguments (a module-level function bound with `functools.partial`), so another
-backend (Dask, issue 15) can replace the body of `run_jobs` and nothing else.
+without arguments (a module-level function bound with `functools.partial`).
+
+Two backends: local worker processes (joblib; the default, no Dask needed), or a Dask
+cluster given a scheduler address (`cluster`: "local" for an embedded one). The same jobs
+give the same results on either, with any number of workers. A job that raises does not
+stop the others: `run_jobs` finishes them all, then raises `FailedRunsError`, which carries the
+completed results and, per failed job, its label (seed, condition) and error, so that a
+command can still write the other runs' results, with the failed ones marked.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
-from collections.abc import Callable, Sequence
-from typing import TypeVar
+import tempfile
+import traceback
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
 
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
+from robotmaze.experiments import cluster
 from robotmaze.learning import dataset
 from robotmaze.learning.dataset import Dataset
+from robotmaze.reservoir.network import Esn
 
 T = TypeVar("T")
 Job = Callable[[], T]
 
 
-def _indexed(index: int, job: Job[T]) -> tuple[int, T]:
-    return index, job()
+@dataclasses.dataclass(frozen=True)
+class Failure:
+    """A job that raised: which one (`label`, e.g. "seed 3") and why (`error`, one line;
+    `details`, the worker's traceback)."""
+
+    index: int
+    label: str
+    error: str
+    details: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The entry of a results JSON's `failed_runs`."""
+        return {"run": self.label, "error": self.error}
+
+
+class FailedRunsError(Exception):
+    """Some jobs raised; `completed` holds the others' results (in job order), `failures`
+    what failed and why."""
+
+    def __init__(self, completed: list, failures: list[Failure], total: int) -> None:
+        self.completed, self.failures, self.total = completed, failures, total
+        super().__init__(
+            f"{len(failures)} of {total} runs failed: "
+            + "; ".join(f"{f.label}: {f.error}" for f in failures)
+        )
+
+
+def _describe(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {text[0]}" if text else type(error).__name__
+
+
+def _indexed(index: int, job: Job[T]) -> tuple[int, T | None, tuple[str, str] | None]:
+    """A local job's outcome: its result, or its error's description and traceback."""
+    try:
+        return index, job(), None
+    except Exception as error:  # Reported with its run; the other jobs go on.
+        return index, None, (_describe(error), traceback.format_exc())
+
+
+def _local(jobs: Sequence[Job[T]], workers: int) -> Iterator[tuple[int, T | None, Any]]:
+    yield from Parallel(n_jobs=max(1, min(workers, len(jobs))), return_as="generator_unordered")(
+        delayed(_indexed)(i, job) for i, job in enumerate(jobs)
+    )
+
+
+def _on_cluster(
+    jobs: Sequence[Job[T]], scheduler: str, workers: int, labels: Sequence[str]
+) -> Iterator[tuple[int, T | None, Any]]:
+    for index, result, error in cluster.completed(
+        jobs, address=scheduler, workers=workers, labels=labels
+    ):
+        if error is None:
+            yield index, result, None
+        else:
+            details = "".join(traceback.format_exception(error))
+            yield index, None, (_describe(error), details)
 
 
 def run_jobs(
     jobs: Sequence[Job[T]],
     *,
     workers: int,
+    scheduler: str | None = None,
+    labels: Sequence[str] | None = None,
     description: str = "runs",
     unit: str = "run",
     progress: bool = True,
     on_result: Callable[[list[T]], None] | None = None,
 ) -> list[T]:
-    """Runs every job in up to `workers` worker processes (in this process for one) and
-    returns their results in the order of `jobs`.
+    """Runs every job in up to `workers` local worker processes (in this process for one),
+    or on the Dask cluster at `scheduler` ("local": an embedded one of `workers` processes),
+    and returns their results in the order of `jobs`.
 
     Results are collected as they complete, in any order, with a progress bar counting
     them; after each, `on_result` sees the results so far (in completion order), e.g. to
     drop the rollouts of all but the best run (`summaries.keep_best`).
+
+    Raises:
+      FailedRunsError: after every job ended, if any raised (`labels` name them, e.g. "seed 3").
     """
-    calls = Parallel(n_jobs=max(1, min(workers, len(jobs))), return_as="generator_unordered")(
-        delayed(_indexed)(i, job) for i, job in enumerate(jobs)
-    )
+    names = list(labels) if labels is not None else [f"job {i}" for i in range(len(jobs))]
+    if scheduler is None:
+        calls = _local(jobs, workers)
+    else:
+        calls = _on_cluster(jobs, scheduler, workers, names)
     done: dict[int, T] = {}
     collected: list[T] = []
-    for index, result in tqdm(
+    failures: list[Failure] = []
+    for index, result, error in tqdm(
         calls, total=len(jobs), desc=description, unit=unit, disable=not progress
     ):
+        if error is not None:
+            failures.append(Failure(index, names[index], *error))
+            continue
         done[index] = result
         collected.append(result)
         if on_result is not None:
             on_result(collected)
-    return [done[i] for i in range(len(jobs))]
+    ordered = [done[i] for i in range(len(jobs)) if i in done]
+    if failures:
+        raise FailedRunsError(ordered, sorted(failures, key=lambda f: f.index), len(jobs))
+    return ordered
 
 
 def run_seeds(
@@ -63,19 +145,85 @@ def run_seeds(
     seeds: Sequence[int],
     *,
     workers: int,
+    scheduler: str | None = None,
     description: str = "ESN runs",
     progress: bool = True,
     on_result: Callable[[list[T]], None] | None = None,
 ) -> list[T]:
     """`job(seed=s)` for every seed (`run_jobs`), in seed order; `on_result` sees the results
-    after each completes and once more, all of them in seed order, at the end."""
+    after each completes and once more, all of them in seed order, at the end.
+
+    Raises:
+      FailedRunsError: naming the seeds that failed, after `on_result` saw the others.
+    """
     calls = [functools.partial(job, seed=s) for s in seeds]
-    results = run_jobs(
-        calls, workers=workers, description=description, progress=progress, on_result=on_result
-    )
+    try:
+        results = run_jobs(
+            calls,
+            workers=workers,
+            scheduler=scheduler,
+            labels=[f"seed {s}" for s in seeds],
+            description=description,
+            progress=progress,
+            on_result=on_result,
+        )
+    except FailedRunsError as failed:
+        if on_result is not None and failed.completed:
+            on_result(failed.completed)
+        raise
     if on_result is not None:
         on_result(results)
     return results
+
+
+def completed_runs(run: Callable[..., list[T]], **options: Any) -> tuple[list[T], list[Failure]]:
+    """`run(**options)`'s results and failures (none: every run completed), so that a
+    command writes the completed runs' results before it reports the failed ones.
+
+    Raises:
+      FailedRunsError: when every run failed (nothing to write).
+    """
+    try:
+        return run(**options), []
+    except FailedRunsError as failed:
+        if not failed.completed:
+            raise
+        return failed.completed, failed.failures
+
+
+def mark_failures(results: dict[str, Any], failures: Sequence[Failure]) -> None:
+    """Adds `failed_runs` (label and error of each) to a results JSON with failures."""
+    if failures:
+        results["failed_runs"] = [f.to_dict() for f in failures]
+
+
+def raise_failures(failures: Sequence[Failure], total: int, written: str) -> None:
+    """Ends a command whose runs partly failed, after it wrote the others' results.
+
+    Raises:
+      FailedRunsError: naming each failed run and its error, and where the rest was written.
+    """
+    if failures:
+        error = FailedRunsError([], list(failures), total)
+        error.args = (f"{error}; the other runs' results are in {written}",)
+        raise error
+
+
+def model_bytes(model: Esn, extra: Mapping[str, Any] | None = None) -> bytes:
+    """A model file's bytes (`Esn.save`), to return from a job instead of a path: the
+    caller and the workers share no directory."""
+    with tempfile.TemporaryDirectory(prefix="robotmaze-model-") as folder:
+        path = Path(folder) / "model.npz"
+        model.save(path, extra=extra)
+        return path.read_bytes()
+
+
+def load_model_bytes(data: bytes) -> Esn:
+    """The ESN of a model file's bytes (`model_bytes`)."""
+    with tempfile.TemporaryDirectory(prefix="robotmaze-model-") as folder:
+        path = Path(folder) / "model.npz"
+        path.write_bytes(data)
+        return Esn.load(path)
 
 
 def generate_datasets(
@@ -85,6 +233,7 @@ def generate_datasets(
     steps: int,
     seed: int,
     workers: int,
+    scheduler: str | None = None,
     perturb: str | None = None,
 ) -> list[Dataset]:
     """Tutor datasets, one per sequence of loops the tutor walls force (in that order)."""
@@ -92,7 +241,8 @@ def generate_datasets(
         functools.partial(_generate, robot, sequence=s, steps=steps, seed=seed, perturb=perturb)
         for s in sequences
     ]
-    return run_jobs(jobs, workers=workers, progress=False)
+    labels = [f"tutor data {s[:16]}" for s in sequences]
+    return run_jobs(jobs, workers=workers, scheduler=scheduler, labels=labels, progress=False)
 
 
 def _generate(robot: str | None, **options) -> Dataset:

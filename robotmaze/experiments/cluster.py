@@ -1,0 +1,160 @@
+"""Running jobs on a Dask cluster: an embedded local one, or any scheduler's address.
+
+`runs.run_jobs` comes here when a command gets `--scheduler ADDRESS` (or the environment
+variable `DASK_SCHEDULER_ADDRESS`); without one nothing here runs and Dask is not imported
+(`distributed` is an optional dependency, the `cluster` extra, imported lazily below).
+
+- `connect("local", workers=N)` starts an embedded `LocalCluster` of N worker processes
+  (one thread each, as joblib's processes) and prints its dashboard's URL; any other
+  address is a running scheduler (`dask scheduler`, then `dask worker ADDRESS` on each
+  machine). One client per address per process, closed at exit.
+- `completed` submits the jobs and yields their outcomes as they complete. Arguments that
+  several jobs share (the tutor dataset, the config, the reference ESNs) are scattered to
+  every worker once, not sent with each job; nothing relies on a shared directory, as a
+  job's results (and model bytes) come back as its return value.
+- Faults: a job is a pure function of its arguments, so when a worker process dies the
+  scheduler re-runs its jobs elsewhere (up to `distributed.scheduler.allowed-failures`
+  times); the shared arguments survive as every worker holds a copy. A job that raises, or
+  that killed its workers too often, is yielded with its exception, the others go on.
+"""
+
+from __future__ import annotations
+
+import atexit
+import functools
+import logging
+import os
+import sys
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, TypeVar
+
+from robotmaze.errors import UsageError
+
+if TYPE_CHECKING:  # Only for the annotations: distributed is imported lazily.
+    from distributed import Client
+
+T = TypeVar("T")
+
+ENVIRONMENT_VARIABLE = "DASK_SCHEDULER_ADDRESS"  # Dask's own name for the same setting.
+LOCAL = "local"  # The address that starts an embedded LocalCluster.
+_SCALARS = (bool, int, float, complex, str, type(None))  # Sent with each job, not scattered.
+_INSTALL_HINT = "install the cluster extra: pip install 'robotmaze[cluster]'"
+
+
+def scheduler_address(flag: str | None) -> str | None:
+    """The scheduler to use: the `--scheduler` flag, else `DASK_SCHEDULER_ADDRESS`, else
+    None (local worker processes, no Dask)."""
+    return flag or os.environ.get(ENVIRONMENT_VARIABLE) or None
+
+
+@functools.cache
+def connect(address: str, *, workers: int = 1) -> Client:
+    """The client of `address` ("local": a new embedded LocalCluster of `workers`
+    processes), made once per process and closed at exit; prints the dashboard's URL.
+
+    Raises:
+      UsageError: without `distributed` installed, or when the scheduler is unreachable.
+    """
+    try:
+        # An optional dependency (the cluster extra): imported only when a scheduler is asked for.
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise UsageError(f"--scheduler needs Dask's distributed package: {_INSTALL_HINT}") from None
+    logging.getLogger("distributed").setLevel(logging.ERROR)  # Failures are reported per run.
+    if address == LOCAL:
+        # The embedded workers' logs (they inherit it): failures are reported per run.
+        os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+        )
+        client = Client(cluster)
+        atexit.register(cluster.close)
+    else:
+        try:
+            client = Client(address, timeout="10s")
+        except OSError as error:
+            raise UsageError(f"cannot reach the Dask scheduler at {address}: {error}") from None
+    atexit.register(client.close)
+    print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
+    return client
+
+
+def _call(function: Callable[..., T], args: tuple, kwargs: dict[str, Any]) -> T:
+    """What a worker runs: one job, its shared arguments already resolved."""
+    return function(*args, **kwargs)
+
+
+def _parts(job: Callable[[], Any]) -> tuple[Callable[..., Any], tuple, dict[str, Any]]:
+    """A job's function and arguments (a `functools.partial`, nested ones flattened)."""
+    if isinstance(job, functools.partial):
+        return job.func, job.args, dict(job.keywords)
+    return job, (), {}
+
+
+def _scatter_shared(client: Client, parts: Sequence[tuple]) -> dict[int, Any]:
+    """id -> future of each non-scalar argument that more than one job shares, copied to
+    every worker once (so it survives a worker's death)."""
+    seen: dict[int, Any] = {}
+    count: dict[int, int] = {}
+    for _, args, kwargs in parts:
+        for value in (*args, *kwargs.values()):
+            if not isinstance(value, _SCALARS):
+                seen[id(value)] = value
+                count[id(value)] = count.get(id(value), 0) + 1
+    shared = [key for key, n in count.items() if n > 1]
+    if not shared:
+        return {}
+    futures = client.scatter([seen[key] for key in shared], broadcast=True, hash=False)
+    return dict(zip(shared, futures, strict=True))
+
+
+def completed(
+    jobs: Sequence[Callable[[], T]],
+    *,
+    address: str,
+    workers: int,
+    labels: Sequence[str],
+) -> Iterator[tuple[int, T | None, BaseException | None]]:
+    """Runs `jobs` on the cluster at `address`; yields (index, result, None) or
+    (index, None, exception) for each job as it completes, in any order.
+
+    `labels` name the jobs on the dashboard (for example "seed 3"). Interrupting the
+    iteration (Ctrl-C) cancels the jobs still pending.
+    """
+    from distributed import as_completed  # The optional dependency, as in `connect`.
+
+    client = connect(address, workers=workers)
+    parts = [_parts(job) for job in jobs]
+    scattered = _scatter_shared(client, parts)
+
+    def swap(value: Any) -> Any:
+        return scattered.get(id(value), value)
+
+    run = uuid.uuid4().hex[:8]
+    futures = {
+        client.submit(
+            _call,
+            function,
+            tuple(swap(v) for v in args),
+            {k: swap(v) for k, v in kwargs.items()},
+            key=f"{label.replace(' ', '-')}-{run}",
+            pure=False,
+        ): index
+        for index, ((function, args, kwargs), label) in enumerate(zip(parts, labels, strict=True))
+    }
+    try:
+        for future in as_completed(futures):
+            index = futures[future]
+            if future.status == "error":
+                yield index, None, future.exception()
+            else:
+                yield index, future.result(), None
+            future.release()
+    finally:
+        client.cancel(list(futures))
+        client.cancel(list(scattered.values()))
