@@ -32,7 +32,7 @@ from robotmaze.experiments import runs as jobs
 from robotmaze.experiments.closed_loop import drive, follow
 from robotmaze.experiments.reservoir_analysis import analyse
 from robotmaze.experiments.summaries import keep_best, mean_timings, mean_var
-from robotmaze.files import write_json, write_text
+from robotmaze.files import write_bytes, write_json, write_text
 from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.training import train
 from robotmaze.recording import rollout_log as recording
@@ -64,6 +64,8 @@ class RunResult:
       control_trajectories: "uncued/SEQ" -> those rollouts (kept with `keep`).
       model_path: where the trained ESN was saved (given a `model_dir`), as it was when
         its closed loop started.
+      model: that model file's bytes, as the job returns them (`run` writes them to
+        `model_dir` in the caller: the workers may share no directory with it).
     """
 
     seed: int
@@ -75,6 +77,7 @@ class RunResult:
     control: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
     control_trajectories: dict[str, Trajectory] = dataclasses.field(default_factory=dict)
     model_path: str | None = None
+    model: bytes | None = None
 
     def forget_rollouts(self) -> None:
         """Drops what only a recording needs (the rollouts and predictions)."""
@@ -92,11 +95,11 @@ def run_seed(
     perturb: str | None = None,
     keep: bool = False,
     control_sequences: Sequence[str] = (),
-    model_dir: str | os.PathLike | None = None,
+    save_model: bool = False,
 ) -> RunResult:
     """Trains one ESN and drives with it, then (from the same start) asks it for each of
-    `control_sequences`. With `keep`, the rollouts and predictions stay; with `model_dir`,
-    the ESN is saved there."""
+    `control_sequences`. With `keep`, the rollouts and predictions stay; with `save_model`,
+    the result holds the ESN's model file bytes."""
     started = time.perf_counter()
     model, result = train(data, config, seed)
     trained = time.perf_counter()
@@ -104,10 +107,7 @@ def run_seed(
     checkpoint = model.checkpoint()
     summary, log = drive(model, start, closed_loop_steps, robot=robot, perturb=perturb, seed=seed)
     model.restore(checkpoint)
-    path = None
-    if model_dir is not None:
-        path = str(Path(model_dir) / f"uncued_{seed}.npz")
-        model.save(path, extra={"closed_loop_start": start})
+    saved = jobs.model_bytes(model, {"closed_loop_start": start}) if save_model else None
     timings = {
         "fit_s": result["timings"]["fit_seconds"],
         "open_loop_s": result["timings"]["run_seconds"],
@@ -134,7 +134,7 @@ def run_seed(
         predictions=result["predictions"] if keep else None,
         control=control,
         control_trajectories=control_trajectories,
-        model_path=path,
+        model=saved,
     )
 
 
@@ -146,15 +146,21 @@ def run(
     closed_loop_steps: int,
     seed: int = 0,
     workers: int = 1,
+    scheduler: str | None = None,
     robot: str | None = None,
     control_sequences: Sequence[str] = (),
     model_dir: str | os.PathLike | None = None,
     progress: bool = True,
     description: str = "ESN runs",
 ) -> list[RunResult]:
-    """`run_seed` for seeds `seed`, `seed + 1`, ... in worker processes, in seed order.
+    """`run_seed` for seeds `seed`, `seed + 1`, ... in worker processes (or on the Dask
+    cluster at `scheduler`), in seed order; with `model_dir`, each ESN is written there
+    (`uncued_SEED.npz`, `model_path`) as its run comes back.
 
     Only the best and the worst run (`score`) keep their rollouts, for the recordings.
+
+    Raises:
+      FailedRunsError: naming the seeds that raised, with the other runs' results.
     """
     job = functools.partial(
         run_seed,
@@ -164,16 +170,33 @@ def run(
         robot=robot,
         keep=True,
         control_sequences=control_sequences,
-        model_dir=model_dir,
+        save_model=model_dir is not None,
     )
     seeds = range(seed, seed + runs)
+    on_result = _prune if model_dir is None else functools.partial(_save_and_prune, model_dir)
     return jobs.run_seeds(
-        job, seeds, workers=workers, description=description, progress=progress, on_result=_prune
+        job,
+        seeds,
+        workers=workers,
+        scheduler=scheduler,
+        description=description,
+        progress=progress,
+        on_result=on_result,
     )
 
 
 def _prune(results: list[RunResult]) -> None:
     keep_best(results, score, RunResult.forget_rollouts, worst_too=True)
+
+
+def _save_and_prune(model_dir: str | os.PathLike, results: list[RunResult]) -> None:
+    """Writes the model bytes that came back to `model_dir`, then `_prune`s."""
+    for result in results:
+        if result.model is not None:
+            path = Path(model_dir) / f"uncued_{result.seed}.npz"
+            write_bytes(path, result.model)
+            result.model, result.model_path = None, str(path)
+    _prune(results)
 
 
 def score(run: RunResult) -> tuple:
@@ -257,6 +280,7 @@ def experiment(
     steps: int,
     closed_loop_steps: int,
     workers: int,
+    scheduler: str | None = None,
     config: str = "uncued_physics",
     robot: str | None = None,
     seed: int = 0,
@@ -273,6 +297,8 @@ def experiment(
 
     Raises:
       UsageError: on a bad config or dataset, or a dataset too short for the config.
+      FailedRunsError: naming the seeds that raised, once the others' results are written
+        (with `failed_runs`).
     """
     out, rrd = Path(out), Path(rrd)
     esn_config = load_config(config)
@@ -280,7 +306,9 @@ def experiment(
     if data is not None:
         tutor_data = Dataset.load(data)
     else:
-        (tutor_data,) = jobs.generate_datasets(robot, ["RL"], steps=steps, seed=seed, workers=1)
+        (tutor_data,) = jobs.generate_datasets(
+            robot, ["RL"], steps=steps, seed=seed, workers=1, scheduler=scheduler
+        )
     generated = time.perf_counter()
     if tutor_data.steps <= esn_config.train_steps:
         raise UsageError(
@@ -288,19 +316,20 @@ def experiment(
             f"{esn_config.train_steps}, so nothing is left to test: use more --steps"
         )
     with tempfile.TemporaryDirectory(prefix="robotmaze-experiment1-") as model_dir:
-        found = run(
-            tutor_data,
-            esn_config,
+        found, failed = jobs.completed_runs(
+            functools.partial(run, tutor_data, esn_config),
             runs=runs,
             closed_loop_steps=closed_loop_steps,
             seed=seed,
             workers=workers,
+            scheduler=scheduler,
             robot=robot,
             model_dir=model_dir if analysis_steps > 0 else None,
         )
         finished = time.perf_counter()
         timings = {"generate_s": generated - started, "runs_s": finished - generated}
         results = summarize(found, esn_config, tutor_data, {**timings, "workers": workers})
+        jobs.mark_failures(results, failed)
         top = best(found)
         if analysis_steps > 0:
             results["analysis"] = _analyse(top, analysis_steps, out, rrd, robot)
@@ -309,6 +338,7 @@ def experiment(
     env = load(robot)
     layout, model = env.task.layout, env.physics.model.ptr
     write_recording(rrd, layout, top, worst(found), tutor_data, results, model=model, live=live)
+    jobs.raise_failures(failed, runs, str(out))
     return results
 
 
