@@ -14,6 +14,7 @@ from typing import Any
 
 from robotmaze.control.rollout import MAX_STEPS
 from robotmaze.errors import UsageError, check_nonnegative, check_seed
+from robotmaze.experiments import cluster
 from robotmaze.recording import streams
 
 
@@ -101,6 +102,20 @@ def add_run_arguments(
     p.add_argument("--steps", type=steps, default=50_000, help="tutor dataset length")
     p.add_argument("--closed-loop-steps", type=steps, default=closed_loop_steps)
     p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1)
+    add_scheduler_argument(p)
+
+
+def add_scheduler_argument(p: argparse.ArgumentParser) -> None:
+    """--scheduler ADDRESS: the runs on a Dask cluster (default: $DASK_SCHEDULER_ADDRESS,
+    else local worker processes, no Dask)."""
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=cluster.scheduler_address(None),
+        help="run on the Dask scheduler at ADDRESS (e.g. tcp://host:8786), or 'local' for an "
+        "embedded cluster of --workers processes whose dashboard URL is printed (default: "
+        f"${cluster.ENVIRONMENT_VARIABLE}, else local worker processes without Dask)",
+    )
 
 
 def add_esn_arguments(p: argparse.ArgumentParser, *, config: str, config_help: str) -> None:
