@@ -15,7 +15,7 @@ from scipy import sparse
 
 from robotmaze.errors import UsageError
 from robotmaze.learning.training import train_and_evaluate
-from robotmaze.reservoir import targets
+from robotmaze.reservoir import readout, targets
 from robotmaze.reservoir.config import PRESETS, EsnConfig
 from robotmaze.reservoir.metrics import metrics
 from robotmaze.reservoir.network import Esn, NoisyReservoir
@@ -256,3 +256,54 @@ def test_heading_vector_model_steps_runs_and_round_trips(task, tmp_path):
     loaded = Esn.load(path)
     assert loaded.config.target == "heading_vector" and loaded.readout_bias.shape == (2,)
     assert [opened.step(u) for u in probe[:5]] == [loaded.step(u) for u in probe[:5]]
+
+
+# The fast update (`reservoir.update`) against the node it replaces in the hot loops.
+
+
+@pytest.mark.parametrize("placement", ["post_leak", "pre_activation"])
+@pytest.mark.parametrize("to_readout", [True, False])
+def test_fast_step_gives_the_nodes_states_bit_for_bit(task, placement, to_readout):
+    config = dataclasses.replace(
+        SMALL, noise_placement=placement, input_to_readout=to_readout, noise=1e-2
+    )
+    fast, node = fitted(task, config), fitted(task, config)
+    node_w = node._w  # The readout product `step` made before the fast update.
+    for u in task[0][TRAIN_STEPS : TRAIN_STEPS + 300]:
+        heading = fast.step(u)
+        s = node.reservoir.step(u)
+        features = np.concatenate([u, s]) if to_readout else s
+        assert np.array_equal(fast.state, s)
+        outputs = features @ node_w + node.readout.bias
+        assert heading == float(targets.decode(config.target, outputs))
+
+
+def test_fit_gives_reservoirpys_weights_bit_for_bit(task):
+    """The fit (states written straight into the features block) against what it replaced:
+    the node's `run`, `np.hstack` of the inputs and the states, ReservoirPy's `Ridge`."""
+    inputs, target = task
+    for to_readout in (True, False):
+        config = dataclasses.replace(SMALL, input_to_readout=to_readout)
+        esn = fitted(task, config)
+        node = Esn(config, 1)
+        x = inputs[: config.train_steps]
+        states = node.reservoir.run(x)
+        features = np.hstack([x, states]) if to_readout else states
+        reference = readout.fit_like_reservoirpy(
+            features[config.warmup :], target[config.warmup : config.train_steps, None], 1e-6
+        )
+        assert np.array_equal(esn.Wout, reference.weights)
+        assert np.array_equal(esn.readout_bias, reference.bias)
+        assert np.array_equal(esn.state, node.reservoir.state["out"])
+
+
+def test_float32_reservoir_runs_the_same_matrices_in_float32(task):
+    config = dataclasses.replace(SMALL, dtype="float32")
+    single, double = fitted(task, config), fitted(task, SMALL)
+    assert np.array_equal(single.W.toarray(), double.W.toarray())  # Drawn alike, kept float64.
+    assert single._update.dtype is np.float32
+    inputs = task[0][TRAIN_STEPS : TRAIN_STEPS + 200]
+    opened = single.run(inputs)[0]
+    assert [single.step(u) for u in inputs] != []  # Steps from where run ended, no error.
+    np.testing.assert_allclose(opened, double.run(inputs)[0], atol=1e-3)
+    assert "dtype" not in SMALL.to_dict() and single.config.to_dict()["dtype"] == "float32"

@@ -27,6 +27,8 @@ from robotmaze.world.itinerary import NUM_CUES
 from robotmaze.world.robot import NUM_RANGEFINDERS
 
 NOISE_PLACEMENTS = ("post_leak", "pre_activation")
+DTYPES = ("float64", "float32")  # Of the reservoir's matrices and states (`reservoir.update`).
+DEFAULT_DTYPE = "float64"
 PRESET_NAMES = ("uncued", "cued", "uncued_code", "uncued_physics", "cued_physics")
 CUED_INPUTS = NUM_RANGEFINDERS + NUM_CUES  # Sensors, then the cues of experiment 2.
 ROBOT_INPUT_COUNTS = (NUM_RANGEFINDERS, CUED_INPUTS)  # What a robot's ESN can take.
@@ -61,6 +63,9 @@ class EsnConfig:
       input_to_readout: the readout sees [u; x] (the paper's equation) rather than x alone.
       target: what the readout outputs (`robotmaze.reservoir.targets`): "heading", the unwrapped
         heading (the paper's), or "heading_vector", its (cos, sin), which has no winding.
+      dtype: "float64" (every result so far) or "float32", the type the reservoir runs in
+        (the same matrices drawn from the seed, cast; the readout stays float64). Left out
+        of `to_dict` when it is the default, so files written before it existed are unchanged.
     """
 
     spectral_radius: float
@@ -79,6 +84,7 @@ class EsnConfig:
     train_steps: int = 8000
     input_to_readout: bool = True
     target: str = "heading"
+    dtype: str = DEFAULT_DTYPE
 
     @property
     def n_outputs(self) -> int:
@@ -113,8 +119,12 @@ class EsnConfig:
         return scale
 
     def to_dict(self) -> dict[str, Any]:
-        """All fields as a JSON-ready dict (inverse of `from_dict`)."""
-        return dataclasses.asdict(self)
+        """All fields as a JSON-ready dict (inverse of `from_dict`); `dtype` only if it is
+        not the default (the files of every result so far have no such key)."""
+        data = dataclasses.asdict(self)
+        if data["dtype"] == DEFAULT_DTYPE:
+            del data["dtype"]
+        return data
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "ESN config") -> EsnConfig:
@@ -176,6 +186,7 @@ def _check_range(config: EsnConfig) -> None:
         ("warmup", config.warmup >= 0, ">= 0"),
         ("train_steps", config.train_steps > config.warmup, "> warmup"),
         ("target", config.target in targets.TARGETS, f"one of {targets.TARGETS}"),
+        ("dtype", config.dtype in DTYPES, f"one of {DTYPES}"),
     ]
     for name, ok, rule in rules:
         if not ok:

@@ -44,7 +44,7 @@ from reservoirpy.utils.random import rand_generator
 from scipy import sparse
 
 from robotmaze.errors import UsageError
-from robotmaze.reservoir import model_file, readout, series, targets
+from robotmaze.reservoir import model_file, readout, series, targets, update
 from robotmaze.reservoir.config import NOISE_PLACEMENTS, EsnConfig
 
 
@@ -106,8 +106,9 @@ class Esn:
     The reservoir's state persists between calls: `fit` starts from zero and leaves the
     state where training ended, `run` (open loop, recorded inputs) and `step` (closed loop,
     one input at a time) continue from the current state. `step` over a sequence gives the
-    same states and outputs, bit for bit, as `run` on it (both go through the node's own
-    update and the same readout dot product).
+    same states and outputs, bit for bit, as `run` on it (both go through the same
+    `update.Update`, which in float64 is the node's own update operation for operation, and
+    the same readout dot product).
 
     Attributes:
       config: the hyperparameters.
@@ -132,6 +133,9 @@ class Esn:
         self.training_set: readout.TrainingSet | None = None
         self.readout: readout.Readout | None = None
         self._w: np.ndarray | None = None  # Readout weights, C-contiguous for the products.
+        self._update = update.Update(reservoir, config.dtype)
+        n = config.n_inputs if config.input_to_readout else 0
+        self._row = np.empty(n + config.units)  # One step's features, reused (see `step`).
 
     def __repr__(self) -> str:
         return (
@@ -178,8 +182,8 @@ class Esn:
 
     @property
     def state(self) -> np.ndarray:
-        """A copy of the current reservoir state, (units,)."""
-        return self.reservoir.state["out"].copy()
+        """A copy of the current reservoir state, (units,), float64 (whatever `config.dtype`)."""
+        return np.array(self.reservoir.state["out"], dtype=np.float64)
 
     def reset(self, state: np.ndarray | None = None) -> None:
         """Sets the reservoir state: zeros, or a copy of `state` (units,); the noise
@@ -226,15 +230,21 @@ class Esn:
         """The readout's training samples: the reservoir run from zero (noise on) over the
         first min(T, train_steps) rows of `inputs` (T, n_inputs), less the first `warmup`,
         with the tutor's (unwrapped) `headings` (T,) [rad] encoded as `config.target` says.
-        The state is left at the end of the run."""
+        The state is left at the end of the run. The states are written straight into the
+        features block (no second copy of a long run); the numbers are those of the node's
+        `run` followed by `features`, bit for bit."""
         x = series.check_inputs(inputs, self.config.n_inputs)
         y = targets.encode(self.config.target, series.check_headings(headings, len(x)))
         steps, warmup = min(len(x), self.config.train_steps), self.config.warmup
         if steps <= warmup:
             raise UsageError(f"need more than warmup = {warmup} training steps, got {steps}")
         self.reservoir.reset()
-        features = self.features(x[:steps], self.reservoir.run(x[:steps]))
-        return readout.TrainingSet(features=features[warmup:], targets=y[warmup:steps])
+        self._run_into(x[:warmup], None)
+        features = np.empty((steps - warmup, self.n_features))
+        n = self.n_features - self.config.units
+        features[:, :n] = x[warmup:steps, :n]
+        self._run_into(x[warmup:steps], features[:, n:])
+        return readout.TrainingSet(features=features, targets=y[warmup:steps])
 
     def fit_readout(
         self, features: np.ndarray, outputs: np.ndarray, *, chunk_steps: int = readout.CHUNK_STEPS
@@ -276,7 +286,8 @@ class Esn:
         """`run`, returning the raw readout outputs (T, n_outputs) instead of headings."""
         c, w = self._fitted().bias, self._w
         x = series.check_inputs(inputs, self.config.n_inputs)
-        states = self.reservoir.run(x)
+        states = np.empty((len(x), self.config.units))
+        self._run_into(x, states)
         outputs = np.empty((len(states), self.config.n_outputs))
         for t, f in enumerate(self.features(x, states)):  # The same product as `step` (one
             outputs[t] = f @ w  # BLAS call over all rows would differ in the last bits).
@@ -286,17 +297,26 @@ class Esn:
         """One closed-loop step: feeds input `u` (n_inputs,), returns the heading [rad].
 
         This is the robot controller's hot loop; its cost is essentially that of the sparse
-        W @ x product (see `run` for the update). Inputs are not checked for NaN here.
-        UsageError if `u` has the wrong shape, RuntimeError before `fit`.
+        W @ x product (`update.Update`; the features row [u; x] is one reused buffer). Inputs
+        are not checked for NaN here. UsageError if `u` has the wrong shape, RuntimeError
+        before `fit`.
         """
         c, w = self._fitted().bias, self._w
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (self.config.n_inputs,):
             raise UsageError(f"ESN input must have shape ({self.config.n_inputs},), got {u.shape}")
-        s = self.reservoir.step(u)
+        s = self._update(self.reservoir.state["out"], u)
+        self.reservoir.state = {"out": s}
+        row = self._row
         if self.config.input_to_readout:
-            s = np.concatenate([u, s.ravel()])
-        return float(targets.decode(self.config.target, s.ravel() @ w + c))
+            row[: len(u)] = u
+        row[len(row) - len(s) :] = s
+        return float(targets.decode(self.config.target, row @ w + c))
+
+    def _run_into(self, inputs: np.ndarray, out: np.ndarray | None) -> None:
+        """Advances the state over `inputs` (T, n_inputs), the states into `out` (T, units)."""
+        last = self._update.run(self.reservoir.state["out"], inputs, out)
+        self.reservoir.state = {"out": last}
 
     def _fitted(self) -> readout.Readout:
         if self.readout is None:
