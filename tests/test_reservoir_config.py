@@ -6,12 +6,14 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_reservoir_network import SMALL
 
 from robotmaze.errors import UsageError
 from robotmaze.reservoir import config as config_module
 from robotmaze.reservoir.config import PRESETS, EsnConfig, load_config
+from robotmaze.reservoir.network import Esn
 
 
 def test_presets_hold_the_paper_table():
@@ -104,3 +106,39 @@ def test_cued_means_the_sensors_then_the_cues():
         UsageError, match=r"takes 8 inputs \(sensors\) or 10 \(with 2 cues\), not 9"
     ):
         other.check_robot_inputs()  # ... but the robot cannot feed it.
+
+
+# Sizes ReservoirPy cannot draw, or this machine could not hold, are refused when the config
+# is built (issue 13), with a line that says what to change.
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"units": 10_000_000}, r"units.*in \[1, 20,000\]"),
+        ({"n_inputs": 10**9}, r"n_inputs.*in \[1, 1,000\]"),
+        ({"units": 1}, "need rc_connectivity = 1"),
+        ({"units": 2}, "need rc_connectivity = 1"),
+        ({"rc_connectivity": 1e-9}, r"use rc_connectivity >= 0\.00143"),
+        ({"units": 20, "rc_connectivity": 0.05}, r"use rc_connectivity >= 0\.1 "),
+    ],
+)
+def test_sizes_that_cannot_be_drawn_or_held_are_refused(changes, message):
+    with pytest.raises(UsageError, match=message):
+        dataclasses.replace(PRESETS["uncued"], **changes)
+
+
+@pytest.mark.parametrize(
+    "changes", [{"units": 1, "rc_connectivity": 1.0}, {"units": 2, "rc_connectivity": 1.0},
+                {"units": 3, "rc_connectivity": 0.7}, {"units": 20_000}],
+)  # fmt: skip
+def test_the_smallest_and_largest_drawable_sizes_are_accepted(changes):
+    assert dataclasses.replace(PRESETS["uncued"], **changes).units == changes["units"]
+
+
+@pytest.mark.parametrize(("units", "density"), [(1, 1.0), (2, 1.0), (3, 2 / 3), (30, 2 / 30)])
+def test_accepted_small_reservoirs_are_drawn_with_their_spectral_radius(units, density):
+    config = dataclasses.replace(SMALL, units=units, rc_connectivity=density)
+    for seed in range(3):
+        w = Esn(config, seed).W.toarray()
+        assert max(abs(np.linalg.eigvals(w))) == pytest.approx(config.spectral_radius)

@@ -32,6 +32,16 @@ DEFAULT_DTYPE = "float64"
 PRESET_NAMES = ("uncued", "cued", "uncued_code", "uncued_physics", "cued_physics")
 CUED_INPUTS = NUM_RANGEFINDERS + NUM_CUES  # Sensors, then the cues of experiment 2.
 ROBOT_INPUT_COUNTS = (NUM_RANGEFINDERS, CUED_INPUTS)  # What a robot's ESN can take.
+# W holds units^2 * rc_connectivity weights and the readout's ridge matrix (units + inputs)^2
+# float64s: 3.2 GB at 20,000 units (the paper's network has 1,400), so larger asks fail late.
+MAX_UNITS = 20_000
+MAX_INPUTS = 1_000  # Win is units x n_inputs, dense (the robot's ESN takes 8 or 10).
+# ReservoirPy scales W to its spectral radius found by ARPACK, which needs a sparse W of at
+# least 3 units, and a W with about 2 weights per unit: sparser, W is often empty or nilpotent
+# (no spectral radius: ARPACK fails, or the weights are scaled by sr / 1e-8). Measured: at
+# 1 weight per unit up to a third of small reservoirs came out so; at 2, none of 63 draws.
+MIN_SPARSE_UNITS = 3
+MIN_WEIGHTS_PER_UNIT = 2
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -173,8 +183,8 @@ def _typed_value(name: str, value: Any, annotation: str) -> Any:
 def _check_range(config: EsnConfig) -> None:
     """Raises UsageError for the first field outside its valid range."""
     rules = [
-        ("units", config.units >= 1, ">= 1"),
-        ("n_inputs", config.n_inputs >= 1, ">= 1"),
+        ("units", 1 <= config.units <= MAX_UNITS, f"in [1, {MAX_UNITS:,}] (memory: units^2)"),
+        ("n_inputs", 1 <= config.n_inputs <= MAX_INPUTS, f"in [1, {MAX_INPUTS:,}]"),
         ("input_connectivity", 0 < config.input_connectivity <= 1, "in (0, 1]"),
         ("rc_connectivity", 0 < config.rc_connectivity <= 1, "in (0, 1]"),
         ("noise", config.noise >= 0, ">= 0"),
@@ -197,6 +207,26 @@ def _check_range(config: EsnConfig) -> None:
         raise UsageError(
             f"ESN config: cue_scaling needs cue inputs after the {NUM_RANGEFINDERS} sensors, "
             f"but n_inputs is {config.n_inputs}"
+        )
+    _check_drawable(config)
+
+
+def _check_drawable(config: EsnConfig) -> None:
+    """Raises UsageError when ReservoirPy cannot scale a sparse W of this size and density
+    to its spectral radius (see `MIN_WEIGHTS_PER_UNIT`); a dense W (rc_connectivity 1) can."""
+    units, density = config.units, config.rc_connectivity
+    if density == 1:
+        return
+    if units < MIN_SPARSE_UNITS:
+        raise UsageError(
+            f"ESN config: {units} unit(s) need rc_connectivity = 1 (a sparse W's spectral "
+            f"radius needs >= {MIN_SPARSE_UNITS} units); set it to 1 or raise units"
+        )
+    if units * density < MIN_WEIGHTS_PER_UNIT:
+        raise UsageError(
+            f"ESN config: rc_connectivity {density:g} gives W {units * density:.2g} weights per "
+            f"unit, too few to scale to a spectral radius; use rc_connectivity >= "
+            f"{MIN_WEIGHTS_PER_UNIT / units:.3g} (or more units)"
         )
 
 
