@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import inspect
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -17,6 +19,7 @@ from robotmaze.cli.arguments import (
     add_esn_arguments,
     add_output_arguments,
     add_run_arguments,
+    add_scheduler_argument,
     non_negative_int,
     positive_int,
     seed,
@@ -24,12 +27,14 @@ from robotmaze.cli.arguments import (
 )
 from robotmaze.experiments import experiment1, experiment2, robustness, robustness_report, study
 from robotmaze.experiments.reservoir_analysis import DEFAULT_STEPS as ANALYSIS_STEPS
+from robotmaze.experiments.runs import FailedRunsError
 from robotmaze.experiments.summaries import format_value
 from robotmaze.files import check_outputs
 from robotmaze.learning.dataset import Dataset
 from robotmaze.recording import streams
 
 T = TypeVar("T")
+EXIT_RUNS_FAILED = 1  # Some runs raised; the others' results were written.
 
 
 def _call(function: Callable[..., T], args: argparse.Namespace) -> T:
@@ -62,6 +67,23 @@ def _check_outputs(args: argparse.Namespace) -> None:
     check_outputs(out, out.with_suffix(".md"), args.rrd, inputs=[getattr(args, "data", None)])
 
 
+def _reports_failed_runs(command: Callable[[argparse.Namespace], int]) -> Callable:
+    """`command`, ending with exit status 1 and one line on stderr naming each failed run
+    (seed or condition) and its error when some runs raised (`runs.FailedRunsError`; the
+    others' results were written, the failed ones marked)."""
+
+    @functools.wraps(command)
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return command(args)
+        except FailedRunsError as error:
+            print(f"robotmaze {args.command}: error: {error}", file=sys.stderr)
+            return EXIT_RUNS_FAILED
+
+    return run
+
+
+@_reports_failed_runs
 def _cmd_experiment1(args: argparse.Namespace) -> int:
     _check_outputs(args)
     results = _call(experiment1.experiment, args)
@@ -74,6 +96,7 @@ def _cmd_experiment1(args: argparse.Namespace) -> int:
     return 0
 
 
+@_reports_failed_runs
 def _cmd_experiment2(args: argparse.Namespace) -> int:
     _check_outputs(args)
     results = _call(experiment2.experiment, args)
@@ -89,6 +112,7 @@ def _cmd_experiment2(args: argparse.Namespace) -> int:
     return 0
 
 
+@_reports_failed_runs
 def _cmd_robustness(args: argparse.Namespace) -> int:
     _check_outputs(args)
     results = _call(robustness_report.experiment, args)
@@ -96,6 +120,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+@_reports_failed_runs
 def _cmd_study(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_outputs(out, out.with_suffix(".md"), args.rrd, inputs=[args.data, args.cued_data])
@@ -114,6 +139,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
         size,
         seed=args.seed,
         workers=args.workers,
+        scheduler=args.scheduler,
         robot=args.robot,
         data=Dataset.load(args.data) if args.data else None,
         cued_data=Dataset.load(args.cued_data) if args.cued_data else None,
@@ -215,6 +241,7 @@ def _add_study(sub: Any) -> None:
     p.set_defaults(size="quick")
     p.add_argument("--seed", type=seed, default=0, help="decides every random choice")
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2)")
+    add_scheduler_argument(p)
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     p.add_argument("--out", default="results/study.json", help="report JSON (and .md beside)")
     streams.add_args(p, default="recordings/study.rrd")

@@ -29,6 +29,8 @@ import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any, TypeVar
 
+from threadpoolctl import threadpool_limits
+
 from robotmaze.errors import UsageError
 
 if TYPE_CHECKING:  # Only for the annotations: distributed is imported lazily.
@@ -38,6 +40,9 @@ T = TypeVar("T")
 
 ENVIRONMENT_VARIABLE = "DASK_SCHEDULER_ADDRESS"  # Dask's own name for the same setting.
 LOCAL = "local"  # The address that starts an embedded LocalCluster.
+# BLAS threads of every job, on either backend: the same sums, so the same numbers, with any
+# number of workers (a sum split over threads rounds differently).
+BLAS_THREADS = 1
 _SCALARS = (bool, int, float, complex, str, type(None))  # Sent with each job, not scattered.
 _INSTALL_HINT = "install the cluster extra: pip install 'robotmaze[cluster]'"
 
@@ -85,8 +90,10 @@ def connect(address: str, *, workers: int = 1) -> Client:
 
 
 def _call(function: Callable[..., T], args: tuple, kwargs: dict[str, Any]) -> T:
-    """What a worker runs: one job, its shared arguments already resolved."""
-    return function(*args, **kwargs)
+    """What a worker runs: one job, its shared arguments already resolved, with BLAS on
+    `BLAS_THREADS` threads."""
+    with threadpool_limits(limits=BLAS_THREADS):
+        return function(*args, **kwargs)
 
 
 def _parts(job: Callable[[], Any]) -> tuple[Callable[..., Any], tuple, dict[str, Any]]:

@@ -129,6 +129,7 @@ def run(
     closed_loop_steps: int,
     seed: int = 0,
     workers: int = 1,
+    scheduler: str | None = None,
     sequences: Sequence[str] = DEFAULT_SEQUENCES,
     control_sequences: Sequence[str] = DEFAULT_CONTROL_SEQUENCES,
     config: EsnConfig | None = None,
@@ -136,9 +137,13 @@ def run(
     progress: bool = True,
     description: str = "ESN runs",
 ) -> list[RunResult]:
-    """`run_seed` for seeds `seed`, `seed + 1`, ... in worker processes, in seed order.
+    """`run_seed` for seeds `seed`, `seed + 1`, ... in worker processes (or on the Dask
+    cluster at `scheduler`), in seed order.
 
     Only the best run (`score`) keeps its rollouts, for the recording.
+
+    Raises:
+      FailedRunsError: naming the seeds that raised, with the other runs' results.
     """
     job = functools.partial(
         run_seed,
@@ -153,7 +158,13 @@ def run(
     )
     seeds = range(seed, seed + runs)
     return jobs.run_seeds(
-        job, seeds, workers=workers, description=description, progress=progress, on_result=_prune
+        job,
+        seeds,
+        workers=workers,
+        scheduler=scheduler,
+        description=description,
+        progress=progress,
+        on_result=_prune,
     )
 
 
@@ -230,6 +241,7 @@ def experiment(
     steps: int,
     closed_loop_steps: int,
     workers: int,
+    scheduler: str | None = None,
     sequences: Sequence[str] = DEFAULT_SEQUENCES,
     control_sequences: Sequence[str] = DEFAULT_CONTROL_SEQUENCES,
     config: str = CUED_CONFIG,
@@ -245,6 +257,8 @@ def experiment(
 
     Raises:
       UsageError: on an invalid sequence, a config that is not cued, or too few steps.
+      FailedRunsError: naming the seeds that raised, once the others' results are written
+        (with `failed_runs`).
     """
     out, rrd = Path(out), Path(rrd)
     sequences, controls = check_sequences(sequences), check_sequences(control_sequences)
@@ -261,16 +275,18 @@ def experiment(
         )
     started = time.perf_counter()
     wanted = [training_sequence(seed), *(["RL"] if controls else [])]
-    made = jobs.generate_datasets(robot, wanted, steps=steps, seed=seed, workers=min(workers, 2))
+    made = jobs.generate_datasets(
+        robot, wanted, steps=steps, seed=seed, workers=min(workers, 2), scheduler=scheduler
+    )
     cued_data, uncued_data = made[0], made[1] if controls else None
     generated = time.perf_counter()
-    found = run(
-        cued_data,
-        uncued_data,
+    found, failed = jobs.completed_runs(
+        functools.partial(run, cued_data, uncued_data),
         runs=runs,
         closed_loop_steps=closed_loop_steps,
         seed=seed,
         workers=workers,
+        scheduler=scheduler,
         sequences=sequences,
         control_sequences=controls,
         config=esn_config,
@@ -278,12 +294,14 @@ def experiment(
     )
     timings = {"generate_s": generated - started, "runs_s": time.perf_counter() - generated}
     results = summarize(found, esn_config, cued_data, uncued_data, {**timings, "workers": workers})
+    jobs.mark_failures(results, failed)
     top = best(found)
     results["recorded_seed"] = top.seed
     write_json(out, results)
     write_text(out.with_suffix(".md"), markdown_table(results))
     env = load(robot)
     write_recording(rrd, env.task.layout, top, results, model=env.physics.model.ptr, live=live)
+    jobs.raise_failures(failed, runs, str(out))
     return results
 
 

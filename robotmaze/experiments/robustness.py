@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -35,7 +34,6 @@ from robotmaze.learning import dataset
 from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.training import train
 from robotmaze.reservoir.config import EsnConfig
-from robotmaze.reservoir.network import Esn
 from robotmaze.world.maze import MazeLayout
 from robotmaze.world.task import CONTROL_TIMESTEP_S, load
 from robotmaze.world.trajectory import Trajectory
@@ -101,10 +99,11 @@ class Setup:
 
 @dataclasses.dataclass(frozen=True)
 class ReferenceModel:
-    """An ESN trained on the reference robot's data, saved for the transfer runs."""
+    """An ESN trained on the reference robot's data, for the transfer runs: its model
+    file's bytes (shared with the workers, which may share no directory)."""
 
     seed: int
-    path: str
+    model: bytes
 
 
 @dataclasses.dataclass
@@ -197,11 +196,10 @@ class ConditionResult:
         }
 
 
-def train_reference(data: Dataset, config: EsnConfig, seed: int, path: str) -> ReferenceModel:
-    """Trains an ESN on the reference robot's data and saves it to `path`."""
+def train_reference(data: Dataset, config: EsnConfig, seed: int) -> ReferenceModel:
+    """Trains an ESN on the reference robot's data, as a model file's bytes."""
     model, result = train(data, config, seed)
-    model.save(path, extra=result["extra"])
-    return ReferenceModel(seed=seed, path=path)
+    return ReferenceModel(seed=seed, model=jobs.model_bytes(model, result["extra"]))
 
 
 def _own_data(condition: Condition, reference: Dataset, setup: Setup, sequence: str) -> Dataset:
@@ -237,7 +235,7 @@ def _drive_kinds(
     nrmse, logs = [], {}
     place = {"robot": condition.robot, "perturb": condition.perturb, "sequence": sequence}
     for reference in models:
-        transfer = Esn.load(reference.path)
+        transfer = jobs.load_model_bytes(reference.model)
         retrained, result = train(own_data, config, reference.seed)
         nrmse.append(result["metrics"]["nrmse"])
         starts = {
@@ -295,45 +293,58 @@ def run_condition(
 
 
 def run(
-    chosen: Sequence[Condition], setup: Setup, *, workers: int, progress: bool = True
+    chosen: Sequence[Condition],
+    setup: Setup,
+    *,
+    workers: int,
+    scheduler: str | None = None,
+    progress: bool = True,
 ) -> list[ConditionResult]:
-    """The reference datasets and ESNs, then every condition, in worker processes."""
+    """The reference datasets and ESNs, then every condition, in worker processes (or on
+    the Dask cluster at `scheduler`).
+
+    Raises:
+      FailedRunsError: naming the conditions that raised, with the others' results (none
+        when a reference ESN failed: every condition needs them).
+    """
     sequences = {"uncued": "RL"}
     configs = {"uncued": setup.config}
     if setup.cued_config is not None:
         sequences["cued"], configs["cued"] = setup.training_sequence, setup.cued_config
+    options = {"workers": workers, "scheduler": scheduler}
     made = jobs.generate_datasets(
-        None, list(sequences.values()), steps=setup.steps, seed=DATA_SEED, workers=workers
+        None, list(sequences.values()), steps=setup.steps, seed=DATA_SEED, **options
     )
     reference = dict(zip(sequences, made, strict=True))
-    with tempfile.TemporaryDirectory(prefix="robotmaze-robustness-") as folder:
-        # The transfer ESNs are trained once, on the reference robot, and shared as files.
-        calls = [
-            functools.partial(
-                train_reference,
-                reference[kind],
-                configs[kind],
-                seed,
-                str(Path(folder) / f"reference_{kind}_{seed}.npz"),
-            )
-            for kind in sequences
-            for seed in setup.seeds
-        ]
+    # The transfer ESNs are trained once, on the reference robot, and shared as bytes.
+    pairs = [(kind, seed) for kind in sequences for seed in setup.seeds]
+    calls = [
+        functools.partial(train_reference, reference[kind], configs[kind], seed)
+        for kind, seed in pairs
+    ]
+    labels = [f"reference {kind} ESN seed {seed}" for kind, seed in pairs]
+    try:
         trained = jobs.run_jobs(
-            calls, workers=workers, description="reference ESNs", unit="ESN", progress=progress
-        )
-        per_kind = len(setup.seeds)
-        models = {
-            kind: trained[i * per_kind : (i + 1) * per_kind] for i, kind in enumerate(sequences)
-        }
-        calls = [functools.partial(run_condition, c, setup, models, reference) for c in chosen]
-        return jobs.run_jobs(
             calls,
-            workers=workers,
-            description="conditions",
-            unit="condition",
+            labels=labels,
+            description="reference ESNs",
+            unit="ESN",
             progress=progress,
+            **options,
         )
+    except jobs.FailedRunsError as failed:
+        raise jobs.FailedRunsError([], failed.failures, failed.total) from None
+    per_kind = len(setup.seeds)
+    models = {kind: trained[i * per_kind : (i + 1) * per_kind] for i, kind in enumerate(sequences)}
+    calls = [functools.partial(run_condition, c, setup, models, reference) for c in chosen]
+    return jobs.run_jobs(
+        calls,
+        labels=[f"condition {c.name}" for c in chosen],
+        description="conditions",
+        unit="condition",
+        progress=progress,
+        **options,
+    )
 
 
 def report(results: Sequence[ConditionResult], setup: Setup, seconds: float) -> dict[str, Any]:

@@ -7,6 +7,7 @@ figure `results/robustness_sweep.png` (the fraction of runs that succeed per val
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections.abc import Sequence
@@ -15,6 +16,7 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from robotmaze.experiments import robustness
+from robotmaze.experiments import runs as jobs
 from robotmaze.experiments.robustness import KINDS, ConditionResult
 from robotmaze.files import atomic_path, write_json, write_text
 from robotmaze.recording import rollout_log as recording
@@ -47,6 +49,7 @@ def experiment(
     cued_config: str = "cued_physics",
     cued_sequence: str = "AABB",
     workers: int = 1,
+    scheduler: str | None = None,
     out: str | os.PathLike = "results/robustness.json",
     rrd: str | os.PathLike = "recordings/robustness.rrd",
     progress: bool = True,
@@ -58,6 +61,8 @@ def experiment(
     Raises:
       UsageError: on a robot file that breaks the contract, a bad config, sequence or
         perturbation.
+      FailedRunsError: naming the conditions that raised, once the others' results are
+        written (with `failed_runs`).
     """
     for path in robots:
         check_robot(path)
@@ -77,13 +82,20 @@ def experiment(
         cued_sequence=cued_sequence,
     )
     started = time.perf_counter()
-    results = robustness.run(chosen, setup, workers=workers, progress=progress)
+    results, failed = jobs.completed_runs(
+        functools.partial(robustness.run, chosen, setup),
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+    )
     report = robustness.report(results, setup, time.perf_counter() - started)
+    jobs.mark_failures(report, failed)
     out = Path(out)
     write_json(out, report)
     write_text(out.with_suffix(".md"), markdown(results))
     figure(results, out.with_name("robustness_sweep.png"))
     write_recording(results, rrd, live=live)
+    jobs.raise_failures(failed, len(chosen), str(out))
     return results
 
 

@@ -7,10 +7,13 @@ without arguments (a module-level function bound with `functools.partial`).
 
 Two backends: local worker processes (joblib; the default, no Dask needed), or a Dask
 cluster given a scheduler address (`cluster`: "local" for an embedded one). The same jobs
-give the same results on either, with any number of workers. A job that raises does not
-stop the others: `run_jobs` finishes them all, then raises `FailedRunsError`, which carries the
-completed results and, per failed job, its label (seed, condition) and error, so that a
-command can still write the other runs' results, with the failed ones marked.
+give the same results on either, with any number of workers: each job runs BLAS on one
+thread (`cluster.BLAS_THREADS`), as a sum split over threads rounds differently.
+
+A job that raises does not stop the others: `run_jobs` finishes them all, then raises
+`FailedRunsError`, which carries the completed results and, per failed job, its label
+(seed, condition) and error, so that a command can still write the other runs' results,
+with the failed ones marked.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from robotmaze.experiments import cluster
@@ -70,7 +74,8 @@ def _describe(error: BaseException) -> str:
 def _indexed(index: int, job: Job[T]) -> tuple[int, T | None, tuple[str, str] | None]:
     """A local job's outcome: its result, or its error's description and traceback."""
     try:
-        return index, job(), None
+        with threadpool_limits(limits=cluster.BLAS_THREADS):
+            return index, job(), None
     except Exception as error:  # Reported with its run; the other jobs go on.
         return index, None, (_describe(error), traceback.format_exc())
 

@@ -21,6 +21,7 @@ paper's 50 runs of each). Every random choice flows from `seed`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import tempfile
 import time
@@ -93,6 +94,7 @@ def _datasets(
     *,
     seed: int,
     workers: int,
+    scheduler: str | None = None,
     robot: str | None,
     say: Callable[[str], None],
 ) -> dict[str, Dataset]:
@@ -109,7 +111,12 @@ def _datasets(
     if wanted:
         say(f"tutor data: {len(wanted)} dataset(s) of {size.steps} steps")
         made = jobs.generate_datasets(
-            robot, [sequences[k] for k in wanted], steps=size.steps, seed=seed, workers=workers
+            robot,
+            [sequences[k] for k in wanted],
+            steps=size.steps,
+            seed=seed,
+            workers=workers,
+            scheduler=scheduler,
         )
         data.update(zip(wanted, made, strict=True))
     for kind, found in data.items():
@@ -158,13 +165,13 @@ def _experiment1(
     figures_dir: str | os.PathLike,
     clock: _Progress,
     **common: Any,
-) -> tuple[list[experiment1.RunResult], Analysis]:
-    """Experiment 1 with the control sequences, then the analysis of its best run."""
+) -> tuple[list[experiment1.RunResult], Analysis, list[jobs.Failure]]:
+    """Experiment 1 with the control sequences, then the analysis of its best run; and the
+    seeds that failed."""
     with tempfile.TemporaryDirectory(prefix="robotmaze-study-") as model_dir:
         clock.say(f"experiment 1: {size.uncued_runs} uncued ESN(s), closed loop and control")
-        uncued = experiment1.run(
-            data,
-            config,
+        uncued, failed = jobs.completed_runs(
+            functools.partial(experiment1.run, data, config),
             runs=size.uncued_runs,
             control_sequences=CONTROL_SEQUENCES,
             model_dir=model_dir,
@@ -176,17 +183,22 @@ def _experiment1(
         clock.say(f"reservoir analysis of the best uncued run (seed {best.seed})")
         found = _analyse(best, size, common["robot"], figures_dir)
         clock.done("analysis_s")
-    return uncued, found
+    return uncued, found, _named(failed, "experiment 1")
+
+
+def _named(failures: Sequence[jobs.Failure], part: str) -> list[jobs.Failure]:
+    """The failures with the part of the study in their label ("experiment 1, seed 3")."""
+    return [dataclasses.replace(f, label=f"{part}, {f.label}") for f in failures]
 
 
 def _experiment2(
     size: StudySize, config: EsnConfig, data: Dataset, clock: _Progress, **common: Any
-) -> list[experiment2.RunResult]:
-    """Experiment 2 without its control (the uncued ESNs of experiment 1 drove it)."""
+) -> tuple[list[experiment2.RunResult], list[jobs.Failure]]:
+    """Experiment 2 without its control (the uncued ESNs of experiment 1 drove it); and the
+    seeds that failed."""
     clock.say(f"experiment 2: {size.cued_runs} cued ESN(s) on {', '.join(SEQUENCES)}")
-    cued = experiment2.run(
-        data,
-        None,
+    cued, failed = jobs.completed_runs(
+        functools.partial(experiment2.run, data, None),
         runs=size.cued_runs,
         sequences=SEQUENCES,
         control_sequences=(),
@@ -195,7 +207,7 @@ def _experiment2(
         **common,
     )
     clock.done("experiment2_s")
-    return cued
+    return cued, _named(failed, "experiment 2")
 
 
 def run(
@@ -203,6 +215,7 @@ def run(
     *,
     seed: int = 0,
     workers: int = 2,
+    scheduler: str | None = None,
     robot: str | None = None,
     data: Dataset | None = None,
     cued_data: Dataset | None = None,
@@ -219,8 +232,12 @@ def run(
     `data` and `cued_data` replace the generated tutor datasets (for example files made
     once with `robotmaze generate`).
 
+    `scheduler`: the Dask cluster the runs go to (None: `workers` local processes).
+
     Raises:
       UsageError: on a bad config or dataset, or a dataset too short for the configs.
+      FailedRunsError: naming the seeds that raised, once the report of the others is
+        written (with `failed_runs`).
     """
     configs = _configs(uncued_config, cued_config)
     clock = _Progress(progress)
@@ -230,6 +247,7 @@ def run(
         {"uncued": data, "cued": cued_data},
         seed=seed,
         workers=workers,
+        scheduler=scheduler,
         robot=robot,
         say=clock.say,
     )
@@ -238,20 +256,23 @@ def run(
         "closed_loop_steps": size.closed_loop_steps,
         "seed": seed,
         "workers": workers,
+        "scheduler": scheduler,
         "robot": robot,
         "progress": progress,
     }
-    uncued, found = _experiment1(
+    uncued, found, failed = _experiment1(
         size, configs["uncued"], datasets["uncued"], figures_dir, clock, **common
     )
-    cued = _experiment2(size, configs["cued"], datasets["cued"], clock, **common)
+    cued, failed_cued = _experiment2(size, configs["cued"], datasets["cued"], clock, **common)
 
     report = _report(size, seed, uncued, cued, found.results, datasets, configs)
+    jobs.mark_failures(report, failed + failed_cued)
     clock.done("total_s", since_start=True)
     report["timings"] = clock.timings
     clock.say("writing the report and the recording")
     _write(report, found, uncued, cued, datasets["uncued"], out, rrd, live)
     clock.say(f"done: {out}, {Path(out).with_suffix('.md')}, {rrd}")
+    jobs.raise_failures(failed + failed_cued, size.uncued_runs + size.cued_runs, str(out))
     return report
 
 
