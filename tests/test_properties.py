@@ -27,7 +27,7 @@ from robotmaze.world import robot, variations
 from robotmaze.world.itinerary import parse_sequence, resolve_sequence
 
 try:  # The reservoir's final names (issue 11); before the restructure, one module.
-    from robotmaze.reservoir.config import EsnConfig, load_config
+    from robotmaze.reservoir.config import MAX_UNITS, PRESETS, EsnConfig, load_config
     from robotmaze.reservoir.network import Esn
 except ImportError:
     from robotmaze.reservoir.esn import Esn, EsnConfig, load_config
@@ -287,3 +287,53 @@ def test_a_dataset_declaring_a_billion_rows_is_refused_before_reading(dataset_ar
                     np.lib.format.write_array(member, array)
     with pytest.raises(UsageError, match="1 <= steps <= 1,000,000"):
         dataset.Dataset.load(path)
+
+
+# --- Bounds added by issue 13's second pass ---------------------------------------------
+
+
+@FEW
+@given(
+    st.integers(min_value=-5, max_value=10**8),
+    st.one_of(st.floats(min_value=0, max_value=1), st.sampled_from([1e-12, 1e-6, 1.0])),
+)
+def test_reservoir_sizes(units, density):
+    """Any size and density: a config ReservoirPy can draw, or a UsageError."""
+    config = _only_usage_errors(
+        lambda: EsnConfig.from_dict(
+            {**PRESETS["uncued"].to_dict(), "units": units, "rc_connectivity": density}
+        )
+    )
+    if config is not None:
+        assert 1 <= config.units <= MAX_UNITS
+        if config.units <= 300:  # Drawn only when small, so the file stays fast.
+            assert np.all(np.isfinite(Esn(config, 0).W.data))
+
+
+@FEW
+@given(st.one_of(numbers, st.sampled_from([1e7, -1e7, 1e200, 5e307])))
+def test_esn_input_magnitudes(value):
+    """An input of any finite size trains, or is refused; never an error from SciPy."""
+    config = EsnConfig.from_dict(
+        {**PRESETS["uncued"].to_dict(), "units": 20, "warmup": 5, "train_steps": 40}
+    )
+    inputs = np.random.default_rng(0).random((50, 8))
+    inputs[7, 3] = value if isinstance(value, float) else float(min(max(value, -1e300), 1e300))
+    esn = _only_usage_errors(Esn(config, 0).fit, inputs, np.linspace(0, 1, 50))
+    if esn is not None:
+        assert np.all(np.isfinite(esn.Wout))
+
+
+@FEW
+@given(json_values, json_values)
+@example(extra={"closed_loop_start": [1.0, 2.0]}, start=None)
+def test_model_extra_metadata(model_arrays, extra, start):
+    """Random `extra` objects and closed-loop starts: loaded, or refused with a UsageError."""
+    meta = json.loads(str(model_arrays["metadata"]))
+    meta["extra"] = {"closed_loop_start": start, **extra} if isinstance(extra, dict) else extra
+    path = SCRATCH / "extra.npz"
+    _write_npz(path, {**model_arrays, "metadata": np.array(json.dumps(meta))})
+    model = _only_usage_errors(Esn.load, path)
+    if model is not None:
+        loaded = model.metadata["extra"].get("closed_loop_start")
+        assert loaded is None or (len(loaded) == 3 and all(np.isfinite(loaded)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +55,7 @@ def saved_model(task, tmp_path) -> Path:
 def test_load_refuses_a_truncated_file(saved_model, kept):
     data = saved_model.read_bytes()
     saved_model.write_bytes(data[: int(len(data) * kept)])
-    with pytest.raises(UsageError, match="unreadable ESN model file"):
+    with pytest.raises(UsageError, match=r"ESN model .* is not a readable \.npz file"):
         Esn.load(saved_model)
 
 
@@ -125,3 +126,72 @@ def test_load_refuses_a_bad_noise_generator_state(saved_model, tmp_path):
         np.savez(path, **{**arrays, "metadata": np.array(json.dumps(meta))})
         with pytest.raises(UsageError, match="bad noise generator state"):
             Esn.load(path)
+
+
+# The metadata and the arrays' headers are checked before the arrays are read (issue 13).
+
+
+def _rewritten(saved: Path, tmp_path: Path, **meta_changes) -> Path:
+    with np.load(saved) as archive:
+        arrays = dict(archive)
+    meta = json.loads(str(arrays["metadata"]))
+    meta.update(meta_changes)
+    path = tmp_path / "edited.npz"
+    np.savez(path, **{**arrays, "metadata": np.array(json.dumps(meta))})
+    return path
+
+
+def test_nan_in_extra_is_saved_as_null_and_the_metadata_is_valid_json(task, tmp_path):
+    path = tmp_path / "esn.npz"
+    fitted(task).save(path, extra={"score": float("nan"), "nested": [1.0, float("inf")]})
+    with np.load(path) as archive:
+        text = str(archive["metadata"])
+    assert "NaN" not in text and "Infinity" not in text
+    assert Esn.load(path).metadata["extra"] == {"score": None, "nested": [1.0, None]}
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ([1, 2], "'extra' must be a JSON object"),
+        ({"closed_loop_start": [1.0, 2.0]}, "closed_loop_start must be three finite"),
+        ({"closed_loop_start": [1.0, 2.0, "x"]}, "closed_loop_start must be three finite"),
+        ({"closed_loop_start": [1.0, True, 0.0]}, "closed_loop_start must be three finite"),
+        ({"closed_loop_start": [1e400, 0.5, 0.0]}, "closed_loop_start must be three finite"),
+        ({"closed_loop_start": "home"}, "closed_loop_start must be three finite"),
+        ({"closed_loop_start_step": -3}, "closed_loop_start_step must be a step"),
+    ],
+)
+def test_load_refuses_bad_extra(saved_model, tmp_path, extra, message):
+    with pytest.raises(UsageError, match=message):
+        Esn.load(_rewritten(saved_model, tmp_path, extra=extra))
+
+
+def test_a_good_closed_loop_start_is_read_as_floats(saved_model, tmp_path):
+    path = _rewritten(saved_model, tmp_path, extra={"closed_loop_start": [1, 0.5, -2]})
+    assert Esn.load(path).metadata["extra"]["closed_loop_start"] == [1.0, 0.5, -2.0]
+
+
+def test_a_huge_declared_array_is_refused_from_its_header(saved_model, tmp_path):
+    """W_data's header says 10**12 weights (8 TB); the check reads it and stops."""
+    with np.load(saved_model) as archive:
+        arrays = dict(archive)
+    path = tmp_path / "huge.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, array in arrays.items():
+            with archive.open(f"{name}.npy", "w") as member:
+                if name == "W_data":
+                    header = {"descr": "<f8", "fortran_order": False, "shape": (10**12,)}
+                    np.lib.format.write_array_header_1_0(member, header)
+                    member.write(b"\0" * 64)
+                else:
+                    np.lib.format.write_array(member, array)
+    with pytest.raises(UsageError, match=r"W_data has shape \(1000000000000,\)"):
+        Esn.load(path)
+
+
+def test_a_config_too_large_to_hold_is_refused_before_the_arrays(saved_model, tmp_path):
+    meta = json.loads(str(np.load(saved_model)["metadata"]))
+    config = {**meta["config"], "units": 10_000_000}
+    with pytest.raises(UsageError, match="units"):
+        Esn.load(_rewritten(saved_model, tmp_path, config=config, units=10_000_000))
