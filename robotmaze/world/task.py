@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 import os
 
 import mujoco
@@ -33,7 +34,7 @@ from dm_env import specs
 
 from robotmaze.errors import UsageError, first_line
 from robotmaze.world import variations
-from robotmaze.world.geometry import ray_segment_distances, wrap_angle
+from robotmaze.world.geometry import ray_segment_distances
 from robotmaze.world.itinerary import NUM_CUES, Itinerary
 from robotmaze.world.maze import WALL_GROUP, MazeLayout
 from robotmaze.world.robot import (
@@ -102,51 +103,95 @@ class Wiring:
 
 
 class Physics(mjcf.Physics):
-    """Physics of the composed maze with accessors for the robot (see `bind`)."""
+    """Physics of the composed maze with accessors for the robot (see `bind`).
+
+    The accessors run every control step, so they read MuJoCo's arrays through views taken
+    once (`_bind_views`, again whenever dm_control swaps the data), not through dm_control's
+    attribute wrappers, which cost about 1 us per attribute (profiled).
+    """
 
     wiring: Wiring
+    _rk4 = True  # Until `bind` has looked (RK4 or not bound yet: dm_control's own step).
 
     def bind(self, wiring: Wiring) -> Physics:
         """Tells the accessors where the robot is; returns self."""
         self.wiring = wiring
+        self._bind_views()
         return self
+
+    def _reload_from_data(self, data) -> None:
+        super()._reload_from_data(data)
+        if hasattr(self, "wiring"):
+            self._bind_views()
+
+    def _bind_views(self) -> None:
+        """Views of this data's arrays the accessors read (MuJoCo never moves them)."""
+        data, wiring = self.data.ptr, self.wiring
+        self._data_ptr = data
+        self._model_ptr = self.model.ptr
+        self._rk4 = self.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4.value
+        self._sensordata = data.sensordata
+        self._chassis_xmat = data.xmat[wiring.chassis]
+        self._chassis_xy = data.xpos[wiring.chassis, :2]
+        self._qvel = data.qvel
+        self._site_xpos = data.site_xpos
+        self._site_xmat = data.site_xmat
+        # Which geom pairs are (robot, wall) either way round, so a contact is one lookup.
+        wall, robot = wiring.wall_geom, wiring.robot_geom
+        self._wall_robot = np.outer(wall, robot) | np.outer(robot, wall)
+
+    def step(self, nstep: int = 1) -> None:
+        """dm_control's legacy step, the same MuJoCo calls in the same order (mj_step2, then
+        mj_step nstep - 1 times, then mj_step1) inside its warning check, without its
+        attribute lookups per call (about 5 us of a 90 us control step, profiled)."""
+        if not self.legacy_step or self._rk4:
+            super().step(nstep)
+            return
+        model, data = self._model_ptr, self._data_ptr
+        with self.check_invalid_state():
+            mujoco.mj_step2(model, data)
+            if nstep > 1:
+                mujoco.mj_step(model, data, nstep - 1)
+            mujoco.mj_step1(model, data)
 
     # Accessors.
 
     def range_distances(self) -> np.ndarray:
         """(8,) distance to the nearest wall along each ray [m], cutoff if none in range."""
-        raw = self.data.sensordata[self.wiring.sensor_adr]
+        raw = self._sensordata[self.wiring.sensor_adr]
         return np.where(raw < 0, self.wiring.cutoffs, np.minimum(raw, self.wiring.cutoffs))
 
     def rays(self) -> tuple[np.ndarray, np.ndarray]:
         """World xy origins (8, 2) and unit xy directions (8, 2) of the rangefinder rays."""
         sites = self.wiring.sites
-        directions = self.data.site_xmat[sites].reshape(-1, 3, 3)[:, :2, 2]
-        directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
-        return self.data.site_xpos[sites, :2].copy(), directions
+        axes = self._site_xmat[sites]  # The rays run along each site's z axis: xmat[2], [5].
+        dx, dy = axes[:, 2], axes[:, 5]
+        norm = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm's sum of squares, in its order.
+        directions = np.empty((len(sites), 2))
+        np.divide(dx, norm, out=directions[:, 0])
+        np.divide(dy, norm, out=directions[:, 1])
+        return self._site_xpos[sites, :2], directions
 
     def yaw(self) -> float:
         """Chassis heading in [-pi, pi] [rad]."""
-        xmat = self.data.xmat[self.wiring.chassis]
+        xmat = self._chassis_xmat
         return float(np.arctan2(xmat[3], xmat[0]))
 
     def position(self) -> np.ndarray:
         """Chassis xy [m]."""
-        return self.data.xpos[self.wiring.chassis, :2].copy()
+        return self._chassis_xy.copy()
 
     def wheel_speeds(self) -> np.ndarray:
         """(2,) left, right wheel angular velocity [rad/s]."""
-        return self.data.qvel[self.wiring.wheel_qvel].copy()
+        return self._qvel[self.wiring.wheel_qvel]
 
     def touching_wall(self) -> bool:
         """Whether any robot geom is in contact with a maze wall."""
-        ncon = self.data.ncon
-        if ncon == 0:
+        data = self._data_ptr
+        if data.ncon == 0:
             return False
-        pairs = self.data.contact.geom[:ncon]
-        wall, robot = self.wiring.wall_geom, self.wiring.robot_geom
-        hits = (wall[pairs[:, 0]] & robot[pairs[:, 1]]) | (wall[pairs[:, 1]] & robot[pairs[:, 0]])
-        return bool(hits.any())
+        pairs = data.contact.geom
+        return bool(self._wall_robot[pairs[:, 0], pairs[:, 1]].any())
 
     def set_pose(self, x: float, y: float, heading: float) -> None:
         """Places the robot on the floor at (x, y) facing `heading`, at rest."""
@@ -236,7 +281,7 @@ class EightMaze(base.Task):
     def after_step(self, physics: Physics) -> None:
         self.step_count += 1
         yaw = physics.yaw()
-        self._heading += float(wrap_angle(yaw - self._yaw))
+        self._heading += _wrapped(yaw - self._yaw)
         self._yaw = yaw
         self.collided = physics.touching_wall()
         x, y = physics.position()
@@ -249,17 +294,19 @@ class EightMaze(base.Task):
         if self.perturbations.sensor_noise:
             noise = self.perturbations.sensor_noise * self.random.standard_normal(len(cutoffs))
             distances = np.clip(distances + noise * cutoffs, 0.0, cutoffs)
-        tutor = distances
-        walls = self.tutor_walls()
-        if walls.any():
-            origins, directions = physics.rays()
-            extra = ray_segment_distances(origins, directions, self.layout.tutor_walls[walls])
-            tutor = np.minimum(distances, extra)
+        ranges = distances / cutoffs
+        tutor_ranges = None  # Without a tutor wall on, the same values as `ranges`.
+        if self.use_tutor_walls:
+            walls = self.itinerary.tutor_walls
+            if walls.any():
+                origins, directions = physics.rays()
+                extra = ray_segment_distances(origins, directions, self.layout.tutor_walls[walls])
+                tutor_ranges = np.minimum(distances, extra) / cutoffs
         x, y = physics.position()
         cues = self.itinerary.cues(x, y) if self.use_cues else np.zeros(NUM_CUES)
         return collections.OrderedDict(
-            ranges=distances / cutoffs,
-            tutor_ranges=tutor / cutoffs,
+            ranges=ranges,
+            tutor_ranges=ranges.copy() if tutor_ranges is None else tutor_ranges,
             pose=np.array([x, y, self._heading]),
             cues=cues,
             wheel_speeds=physics.wheel_speeds(),
@@ -279,6 +326,12 @@ class EightMaze(base.Task):
     def events(self) -> list[Event]:
         """Stem passes and decisions so far this episode."""
         return self.itinerary.events
+
+
+def _wrapped(angle: float) -> float:
+    """`geometry.wrap_angle` of one float in Python floats: the same IEEE operations (Python's
+    float % is NumPy's remainder, sign rule included), a tenth of NumPy's per-call cost."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def _checked_start(
