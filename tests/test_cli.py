@@ -125,3 +125,42 @@ def test_scripts_are_the_cli(script):
     assert result.returncode == 2 and "expected a number >= 1, got 0" in result.stderr
     assert f"robotmaze {script}" in result.stderr and "Traceback" not in result.stderr
     assert len((ROOT / "scripts" / f"{script}.py").read_text().splitlines()) < 20
+
+
+# Figures are outputs like the others: they follow --out, and are checked before any work.
+
+
+def _robotmaze(argv, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "robotmaze", *argv],
+        capture_output=True, text=True, cwd=cwd, timeout=120,
+    )  # fmt: skip
+
+
+def test_analyse_figures_follow_out_and_are_checked_first(tmp_path):
+    elsewhere = tmp_path / "elsewhere"
+    (elsewhere / "analysis_pca.png").mkdir(parents=True)  # Where the default figure goes.
+    result = _robotmaze(
+        ["analyse", "--model", "missing.npz", "--out", str(elsewhere / "a.json")], tmp_path
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"output {elsewhere / 'analysis_pca.png'} is a directory" in result.stderr
+    assert not (tmp_path / "results").exists()  # Nothing under the working directory.
+    parsed = build_parser().parse_args(["analyse", "--model", "m.npz"])
+    assert (parsed.out, parsed.figures) == ("results/analysis.json", None)  # results/ today.
+
+
+@pytest.mark.parametrize(
+    ("argv", "clash"),
+    [
+        (["analyse", "--model", "m.npz", "--figures", "FILE"], "FILE is not a directory"),
+        (["study", "--out", "r/s.json", "--figures", "FILE"], "FILE is not a directory"),
+        (["study", "--out", "FILE.json"], "FILE is not a directory"),  # Default: FILE/.
+    ],
+)
+def test_a_figure_folder_that_is_a_file_is_refused_before_any_work(tmp_path, argv, clash):
+    (tmp_path / "FILE").write_text("not a folder\n")
+    result = _robotmaze([*argv, "--quiet"], tmp_path)
+    assert result.returncode == 2 and clash in result.stderr, result.stderr
+    assert result.stderr.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE"]

@@ -25,6 +25,7 @@ from robotmaze.cli.arguments import (
     seed,
     steps,
 )
+from robotmaze.cli.tools import figure_paths
 from robotmaze.experiments import experiment1, experiment2, robustness, robustness_report, study
 from robotmaze.experiments.reservoir_analysis import DEFAULT_STEPS as ANALYSIS_STEPS
 from robotmaze.experiments.runs import FailedRunsError
@@ -123,7 +124,10 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 @_reports_failed_runs
 def _cmd_study(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    check_outputs(out, out.with_suffix(".md"), args.rrd, inputs=[args.data, args.cued_data])
+    # The figures go to a folder named after the report unless told otherwise.
+    figures = Path(args.figures) if args.figures is not None else out.with_suffix("")
+    outputs = (out, out.with_suffix(".md"), args.rrd, *figure_paths(figures))
+    check_outputs(*outputs, inputs=[args.data, args.cued_data])
     size = study.SIZES[args.size]
     overrides = {
         "steps": args.steps,
@@ -147,7 +151,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
         cued_config=args.cued_config,
         out=args.out,
         rrd=args.rrd,
-        figures_dir=args.figures,
+        figures_dir=figures,
         progress=not args.quiet,
         live=streams.Live.from_args(args),
     )
@@ -245,7 +249,9 @@ def _add_study(sub: Any) -> None:
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     p.add_argument("--out", default="results/study.json", help="report JSON (and .md beside)")
     streams.add_args(p, default="recordings/study.rrd")
-    p.add_argument("--figures", default="results/study", help="folder for the PNG figures")
+    p.add_argument(
+        "--figures", help="folder for the PNG figures (default: --out without its suffix)"
+    )
     p.add_argument("--data", help="uncued tutor dataset .npz to use instead of generating")
     p.add_argument("--cued-data", help="cued tutor dataset .npz to use instead of generating")
     p.add_argument("--uncued-config", default="uncued_physics", help="uncued ESN preset or TOML")

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from robotmaze.analysis.figures import FIGURES
 from robotmaze.cli.arguments import add_world_arguments, noise_rad, npz_path, seed, steps
 from robotmaze.control import body_poses, rollout
 from robotmaze.control.esn_policy import load_esn_policy
@@ -152,14 +153,22 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def figure_paths(folder: str | Path) -> list[Path]:
+    """The PNG files an analysis writes into `folder` (`analysis.figures.FIGURES`), so that
+    they are checked with the other outputs before any work."""
+    return [Path(folder) / name for name in FIGURES.values()]
+
+
 def _cmd_analyse(args: argparse.Namespace) -> int:
-    check_outputs(args.out, args.rrd, inputs=[args.model])
+    # The figures go beside the results unless told otherwise (`results/` by default).
+    figures = Path(args.figures) if args.figures is not None else Path(args.out).parent
+    check_outputs(args.out, args.rrd, *figure_paths(figures), inputs=[args.model])
     results = analysis.analyse(
         args.model,
         steps=args.steps,
         rrd=args.rrd,
         out=args.out,
-        figures_dir=args.figures,
+        figures_dir=figures,
         robot=args.robot,
         seed=args.seed,
         progress=not args.quiet,
@@ -269,7 +278,7 @@ def _add_analyse(sub: Any) -> None:
     p.add_argument("--steps", type=steps, default=analysis.DEFAULT_STEPS, help="closed-loop steps")
     streams.add_args(p, save_help="also write a Rerun recording here")
     p.add_argument("--out", default="results/analysis.json", help="results JSON path")
-    p.add_argument("--figures", default="results", help="folder for the PNG figures")
+    p.add_argument("--figures", help="folder for the PNG figures (default: --out's folder)")
     p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
