@@ -9,6 +9,7 @@ fast (about 30 s).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import re
@@ -22,7 +23,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from robotmaze.errors import UsageError, check_int, check_nonnegative, check_seed
-from robotmaze.learning import dataset
+from robotmaze.learning import dataset, training
 from robotmaze.world import robot, variations
 from robotmaze.world.itinerary import parse_sequence, resolve_sequence
 
@@ -337,3 +338,26 @@ def test_model_extra_metadata(model_arrays, extra, start):
     if model is not None:
         loaded = model.metadata["extra"].get("closed_loop_start")
         assert loaded is None or (len(loaded) == 3 and all(np.isfinite(loaded)))
+
+
+@FEW
+@given(
+    st.one_of(
+        st.lists(st.integers(min_value=-(2**40), max_value=2**40), max_size=4),
+        st.lists(st.floats(allow_nan=True), max_size=2),
+    )
+)
+@example(steps=[10**6])  # Found by the audit: a decision beyond the dataset's end.
+def test_cued_training_on_any_decision_steps(dataset_arrays, steps):
+    """A cued closed loop starts at the first decision after training: any decision steps
+    give that start, or a UsageError."""
+    path = SCRATCH / "decisions.npz"
+    _write_npz(path, dataset_arrays)
+    data = dataclasses.replace(dataset.Dataset.load(path), decision_steps=np.array(steps))
+    config = EsnConfig.from_dict(
+        {**PRESETS["cued"].to_dict(), "units": 20, "warmup": 5, "train_steps": 100}
+    )
+    trained = _only_usage_errors(training.train, data, config, 0)
+    if trained is not None:
+        start = trained[1]["extra"]["closed_loop_start_step"]
+        assert 100 <= start < len(data.target) and start in steps

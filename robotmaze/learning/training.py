@@ -126,13 +126,7 @@ def train(
     model, result = train_and_evaluate(inputs, data.target, config, seed)
     start = config.train_steps
     if config.cued:
-        after = data.decision_steps[data.decision_steps >= config.train_steps]
-        if after.size == 0:
-            raise UsageError(
-                f"the dataset has no decision after the {config.train_steps} training steps, "
-                "so a cued closed loop has nowhere clean to start: use a longer dataset"
-            )
-        start = int(after[0])
+        start = _cued_start(data.decision_steps, config.train_steps, len(inputs))
         if start > config.train_steps:
             model.run(inputs[config.train_steps : start])
     result["extra"] = {
@@ -144,6 +138,32 @@ def train(
         "cued": config.cued,
     }
     return model, result
+
+
+def _cued_start(decision_steps: np.ndarray, train_steps: int, steps: int) -> int:
+    """The first decision at or after the end of training, where a cued closed loop starts.
+
+    Raises:
+      UsageError: if the decision steps are not step numbers of the dataset (a `Dataset`
+        built in memory is not checked as a file is), or none comes after training.
+    """
+    decisions = np.asarray(decision_steps)
+    if (
+        decisions.ndim != 1
+        or decisions.dtype.kind not in "iu"
+        or np.any((decisions < 0) | (decisions >= steps))
+    ):
+        raise UsageError(
+            f"the dataset's decision steps must be step numbers in [0, {steps}), got "
+            f"{np.array2string(decisions, threshold=6)}: regenerate it (robotmaze generate)"
+        )
+    after = decisions[decisions >= train_steps]
+    if after.size == 0:
+        raise UsageError(
+            f"the dataset has no decision after the {train_steps} training steps, "
+            "so a cued closed loop has nowhere clean to start: use a longer dataset"
+        )
+    return int(after.min())
 
 
 def train_file(
