@@ -6,10 +6,16 @@ every decision differ from the previous one, never touch a wall and never leave 
 About a minute on 2 cores.
 """
 
+import dataclasses
+import json
+
+import numpy as np
 import pytest
 
-from robotmaze.experiments import experiment1
+from robotmaze.experiments import closed_loop, experiment1
 from robotmaze.reservoir.config import load_config
+from robotmaze.reservoir.network import Esn
+from robotmaze.world.variations import Perturbations
 
 CLOSED_LOOP_STEPS = 2_500  # About 6 decisions.
 
@@ -24,3 +30,20 @@ def test_esn_alternates_alone(tutor_data_50k, seed):
     assert len(summary["decisions"]) >= 5, summary["decisions"]
     assert summary["alternation_accuracy"] == 1.0
     assert summary["collisions"] == 0
+
+
+def test_a_closed_loop_whose_physics_blows_up_is_a_failed_run():
+    """Unstable physics (friction 1e300, out of `variations.parse`'s range, built directly)
+    ends the closed loop at its first step: a failed run (not alternating, not following),
+    never an exception, for `drive` and for `follow`, which experiments 1 and 2, the
+    robustness table and the study call."""
+    rng = np.random.default_rng(0)
+    config = dataclasses.replace(load_config("uncued"), units=20, warmup=5, train_steps=60)
+    model = Esn(config, 0).fit(rng.random((80, 8)), rng.random(80))
+    blown = Perturbations(friction=1e300)
+    summary, log = closed_loop.drive(model, None, 50, perturb=blown)
+    assert (summary["first_failure_kind"], summary["first_failure_step"]) == ("unstable", 0)
+    assert summary["alternates"] is False and log.steps == summary["steps"] == 1
+    followed, _ = closed_loop.follow(model, None, ["RL", "random"], 0, 50, perturb=blown)
+    assert [s["follows"] for s in followed.values()] == [False, False]
+    json.dumps(followed, allow_nan=False)
