@@ -7,7 +7,7 @@ variable `DASK_SCHEDULER_ADDRESS`); without one nothing here runs and Dask is no
 - `connect("local", workers=N)` starts an embedded `LocalCluster` of N worker processes
   (one thread each, as joblib's processes) and prints its dashboard's URL; any other
   address is a running scheduler (`dask scheduler`, then `dask worker ADDRESS` on each
-  machine). One client per address per process, closed at exit.
+  machine). One client per address per process, closed at exit (or by `close`).
 - `completed` submits the jobs and yields their outcomes as they complete. Arguments that
   several jobs share (the tutor dataset, the config, the reference ESNs) are scattered to
   every worker once, not sent with each job; nothing relies on a shared directory, as a
@@ -45,6 +45,7 @@ LOCAL = "local"  # The address that starts an embedded LocalCluster.
 BLAS_THREADS = 1
 _SCALARS = (bool, int, float, complex, str, type(None))  # Sent with each job, not scattered.
 _INSTALL_HINT = "install the cluster extra: pip install 'robotmaze[cluster]'"
+_opened: list[Any] = []  # The clients and clusters `connect` made, closed in reverse order.
 
 
 def scheduler_address(flag: str | None) -> str | None:
@@ -78,15 +79,26 @@ def connect(address: str, *, workers: int = 1) -> Client:
             silence_logs=logging.ERROR,
         )
         client = Client(cluster)
-        atexit.register(cluster.close)
+        _opened.append(cluster)
     else:
         try:
             client = Client(address, timeout="10s")
         except OSError as error:
             raise UsageError(f"cannot reach the Dask scheduler at {address}: {error}") from None
-    atexit.register(client.close)
+    _opened.append(client)
     print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
     return client
+
+
+def close() -> None:
+    """Closes every client and embedded cluster `connect` made (at exit too), so that the
+    next `connect` makes new ones."""
+    while _opened:
+        _opened.pop().close()
+    connect.cache_clear()
+
+
+atexit.register(close)
 
 
 def _call(function: Callable[..., T], args: tuple, kwargs: dict[str, Any]) -> T:
