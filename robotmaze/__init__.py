@@ -17,22 +17,42 @@ The layers below (`world`, `reservoir`, `control`, `learning`, `analysis`, `reco
 `experiments`) are documented in their own `__init__`.
 """
 
-import os
+from __future__ import annotations
 
-__version__ = "0.1.0"  # Before the imports below: lower modules record it in their files.
+import importlib
+import os
+from typing import TYPE_CHECKING, Any
+
+__version__ = "0.1.0"  # Lower modules record it in their files.
 
 # Headless rendering; dm_control reads this when it is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from robotmaze.control.body_poses import run
-from robotmaze.control.esn_policy import EsnPolicy, esn_closed_loop, load_esn_policy
-from robotmaze.control.rollout import summarize
-from robotmaze.control.tutor import BraitenbergTutor
-from robotmaze.errors import UsageError
-from robotmaze.files import write_json
-from robotmaze.recording.rollout_log import write_rollout
-from robotmaze.world.task import load
-from robotmaze.world.trajectory import Trajectory
+# The exported names, each imported from its module on first use (PEP 562), so that
+# `import robotmaze` (and so every `robotmaze.*` import, the CLI's first) takes
+# milliseconds: MuJoCo, ReservoirPy and Rerun load only when a name needs them.
+_EXPORTS = {
+    "BraitenbergTutor": "robotmaze.control.tutor",
+    "EsnPolicy": "robotmaze.control.esn_policy",
+    "Trajectory": "robotmaze.world.trajectory",
+    "UsageError": "robotmaze.errors",
+    "esn_closed_loop": "robotmaze.control.esn_policy",
+    "load": "robotmaze.world.task",
+    "load_esn_policy": "robotmaze.control.esn_policy",
+    "run": "robotmaze.control.body_poses",
+    "summarize": "robotmaze.control.rollout",
+    "write_json": "robotmaze.files",
+}
+
+if TYPE_CHECKING:  # What the names are, for type checkers and readers.
+    from robotmaze.control.body_poses import run
+    from robotmaze.control.esn_policy import EsnPolicy, esn_closed_loop, load_esn_policy
+    from robotmaze.control.rollout import summarize
+    from robotmaze.control.tutor import BraitenbergTutor
+    from robotmaze.errors import UsageError
+    from robotmaze.files import write_json
+    from robotmaze.world.task import load
+    from robotmaze.world.trajectory import Trajectory
 
 __all__ = [
     "BraitenbergTutor",
@@ -49,9 +69,23 @@ __all__ = [
 ]
 
 
+def __getattr__(name: str) -> Any:
+    """An exported name, imported from its module the first time it is asked for."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'robotmaze' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # Found directly from now on.
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
+
 def write_recording(
     path: str | os.PathLike,
-    env,
+    env: Any,
     trajectory: Trajectory,
     *,
     name: str = "rollout",
@@ -59,7 +93,8 @@ def write_recording(
 ) -> None:
     """Writes a rollout of `env` to the Rerun file `path` (atomically), with its layout,
     and the 3D scene when the rollout recorded its bodies' poses (`robotmaze.run`)."""
-    write_rollout(
+    rollout_log = importlib.import_module("robotmaze.recording.rollout_log")  # Rerun: lazily.
+    rollout_log.write_rollout(
         path,
         env.task.layout,
         trajectory,

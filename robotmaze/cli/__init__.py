@@ -14,10 +14,9 @@ import argparse
 import logging
 import sys
 from collections.abc import Callable, Sequence
+from types import ModuleType
 
-from robotmaze.cli import experiments, tools
 from robotmaze.errors import UsageError
-from robotmaze.files import Terminated, handle_termination
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it.
@@ -30,8 +29,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _command_modules() -> tuple[ModuleType, ModuleType]:
+    """The modules of the sub-commands (`tools`, `experiments`).
+
+    Imported here, not at the top of this module: they load MuJoCo, ReservoirPy, Rerun and
+    SciPy (about 2 s), and `main` calls this inside its Ctrl-C handling, so an interrupt
+    during those imports ends like one during a run (one line, exit 130), not a traceback.
+    """
+    from robotmaze.cli import experiments, tools
+
+    return tools, experiments
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every sub-command."""
+    tools, experiments = _command_modules()
     parser = _Parser(
         prog="robotmaze",
         description="A physically simulated reproduction of 'From implicit learning to "
@@ -45,16 +57,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `robotmaze` console script (and of the scripts in `scripts/`)."""
-    handle_termination()  # SIGTERM/SIGHUP unwind like Ctrl-C: temporary files removed.
-    # MuJoCo's warnings reach absl's log; an unstable run is reported once, below.
-    logging.getLogger("absl").setLevel(logging.ERROR)
-    args = build_parser().parse_args(argv)
-    func: Callable[[argparse.Namespace], int] = args.func
+    command = "robotmaze"
     try:
+        # Imported here for the reason of `_command_modules` (NumPy, the first heavy import).
+        from robotmaze.files import handle_termination
+
+        handle_termination()  # SIGTERM/SIGHUP unwind like Ctrl-C: temporary files removed.
+        # MuJoCo's warnings reach absl's log; an unstable run is reported once, below.
+        logging.getLogger("absl").setLevel(logging.ERROR)
+        args = build_parser().parse_args(argv)
+        command = f"robotmaze {args.command}"
+        func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
     except UsageError as error:
-        print(f"robotmaze {args.command}: error: {error}", file=sys.stderr)
+        print(f"{command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt as interrupt:
-        print(f"robotmaze {args.command}: {interrupt or 'interrupted'}", file=sys.stderr)
-        return 128 + interrupt.signum if isinstance(interrupt, Terminated) else EXIT_INTERRUPTED
+    except KeyboardInterrupt as interrupt:  # Ctrl-C, or SIGTERM as `files.Terminated`.
+        print(f"{command}: {str(interrupt) or 'interrupted'}", file=sys.stderr)
+        signum = getattr(interrupt, "signum", None)
+        return 128 + signum if signum is not None else EXIT_INTERRUPTED
