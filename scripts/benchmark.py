@@ -1,15 +1,23 @@
-"""Time the hot loops against their floors, on this machine.
+"""Time the hot loops against their floors, each ratio measured in the same run, on this machine.
 
-    python scripts/benchmark.py [--steps 2000] [--fit-steps 50000] [--out results/benchmark.json]
+    python scripts/benchmark.py [--steps 2000] [--passes 3] [--fit-steps 45000]
+                                [--out results/benchmark.json]
 
-Rows (microseconds per control step unless said otherwise):
-  physics        `env.step` (10 substeps + the task's observation) vs 10 raw `mujoco.mj_step`
-  reservoir      `Esn.step` (1400 units, paper preset) vs a bare scipy CSR `W @ x` + `Win @ u`
-  closed loop    ESN policy + `env.step` vs the sum of the two floors
-  logging        writing a rollout's .rrd (columns) per step, for a `--steps` rollout
-  recording      the same with the 3D scene (body recorder included) against the rollout,
-                 with the bytes per 1000 steps with and without it (`recording.cost`)
-  fit            `Esn.fit` on `--fit-steps` steps (seconds) vs the reservoir run alone
+Rows (microseconds per control step unless said otherwise; target = the issue's ratio):
+  physics      `env.step` vs its 10 raw `mujoco.mj_step` substeps              (<= 1.2x)
+  reservoir    `Esn.step` vs a bare NumPy/SciPy leaky step, same W, same dtype (information)
+  closed_loop  ESN policy + `env.step` vs raw substeps + bare reservoir step     (<= 1.15x)
+  fit          `Esn.fit` on `--fit-steps` steps vs a bare reservoir run + the
+               ridge sums F^T F, F^T y and one symmetric solve [s]             (<= 1.1x)
+  recording    writing a tutor rollout's .rrd, as a fraction of the rollout
+               (`robotmaze.recording.cost`: 2D, and 3D scene with its recorder)  (<= 5%)
+
+Floors are measured on the very states ours runs on: before each control step the MuJoCo data
+is copied to a twin, which takes the raw substeps with the same controls, and the bare
+reservoir advances its own state on the same inputs. Every pass replays the same
+deterministic run (reset, same seed, the ESN restored), and each step keeps its fastest pass,
+which filters out the other processes of a shared machine; ratios are of those sums.
+The closed loop uses the `uncued_physics` preset (the ESN that drives the robot alone).
 """
 
 from __future__ import annotations
@@ -18,134 +26,205 @@ import argparse
 import dataclasses
 import json
 import sys
-import tempfile
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
+from scipy import linalg, sparse
+
+import robotmaze
+from robotmaze.control.esn_policy import EsnPolicy
+from robotmaze.control.tutor import BraitenbergTutor
+from robotmaze.files import write_json
+from robotmaze.recording import cost
+from robotmaze.reservoir.config import load_config
+from robotmaze.reservoir.network import Esn
+from robotmaze.reservoir.update import DTYPES
+from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S
+
+SUBSTEPS = round(CONTROL_TIMESTEP_S / PHYSICS_TIMESTEP_S)
+TARGETS = {"physics": 1.2, "closed_loop": 1.15, "fit": 1.1, "recording": 0.05}
+PRESET = "uncued_physics"
 
 
-def _per_step_us(fn, steps: int, repeats: int = 3) -> float:
-    """Best of `repeats` of the mean time per call of fn(i) over `steps` calls [us]."""
-    best = np.inf
-    for _ in range(repeats):
+class Twin:
+    """Raw MuJoCo substeps on a copy of an environment's data: the physics floor."""
+
+    def __init__(self, env) -> None:
+        self.model, self.data = env.physics.model.ptr, env.physics.data.ptr
+        self.twin = mujoco.MjData(self.model)
+        self.actuators = env.physics.wiring.actuators
+        self.gain = env.task.perturbations.wheel_gain
+
+    def time(self, action: np.ndarray) -> float:
+        """Seconds for the substeps from the current state with `action`'s controls."""
+        mujoco.mj_copyData(self.twin, self.model, self.data)
+        self.twin.ctrl[self.actuators] = self.gain * action
+        model, twin = self.model, self.twin
         start = time.perf_counter()
-        for i in range(steps):
-            fn(i)
-        best = min(best, (time.perf_counter() - start) / steps)
-    return best * 1e6
+        for _ in range(SUBSTEPS):
+            mujoco.mj_step(model, twin)
+        return time.perf_counter() - start
+
+
+class BareReservoir:
+    """x = (1 - lr) x + lr tanh(W x + Win u) in plain NumPy/SciPy: the reservoir floor."""
+
+    def __init__(self, esn: Esn) -> None:
+        dtype = DTYPES[esn.config.dtype]
+        self.w = sparse.csr_array(esn.W, dtype=dtype)
+        self.win = np.asarray(esn.Win, dtype=dtype)
+        self.lr = esn.config.leak_rate
+        self.x = np.zeros(esn.config.units, dtype=dtype)
+        self.dtype = dtype
+
+    def step(self, u: np.ndarray) -> None:
+        self.x = (1 - self.lr) * self.x + self.lr * np.tanh(self.w @ self.x + self.win @ u)
+
+    def time(self, u: np.ndarray) -> float:
+        u = u.astype(self.dtype)
+        start = time.perf_counter()
+        self.step(u)
+        return time.perf_counter() - start
+
+    def run(self, inputs: np.ndarray) -> np.ndarray:
+        states = np.empty((len(inputs), len(self.x)))
+        for t, u in enumerate(inputs.astype(self.dtype)):
+            self.step(u)
+            states[t] = self.x
+        return states
+
+
+def _row(ours: np.ndarray, floor: np.ndarray, unit: float = 1e6) -> dict[str, float]:
+    """Per-step fastest passes (passes, steps) -> mean ours, floor [us] and their ratio."""
+    mine, base = ours.min(axis=0).mean() * unit, floor.min(axis=0).mean() * unit
+    return {"ours_us": mine, "floor_us": base, "ratio": mine / base}
+
+
+def trained_esn(dtype: str = "float64") -> tuple[Esn, tuple[float, float, float]]:
+    """A `PRESET` ESN fitted on a short tutor run (its fit is not what is timed here), and
+    the pose where its training ended, where its closed loop starts."""
+    env = robotmaze.load(tutor_walls=True, time_limit=float("inf"))
+    log = robotmaze.run(env, BraitenbergTutor.for_env(env), 3000, progress=False)
+    config = dataclasses.replace(load_config(PRESET), train_steps=2900, warmup=200, dtype=dtype)
+    esn = Esn(config, 0).fit(log.ranges, log.heading_command)
+    return esn, tuple(float(v) for v in log.pose[config.train_steps])
+
+
+def physics_row(steps: int, passes: int) -> dict[str, float]:
+    """`env.step` driven by the tutor (no tutor walls) against its raw substeps."""
+    env = robotmaze.load(time_limit=float("inf"))
+    twin = Twin(env)
+    ours, floor = np.zeros((passes, steps)), np.zeros((passes, steps))
+    for p in range(passes):
+        tutor = BraitenbergTutor.for_env(env)
+        timestep = env.reset()
+        tutor.reset(timestep.observation)
+        for t in range(steps):
+            action = tutor(timestep.observation)
+            floor[p, t] = twin.time(action)
+            start = time.perf_counter()
+            timestep = env.step(action)
+            ours[p, t] = time.perf_counter() - start
+    return _row(ours, floor)
+
+
+def closed_loop_rows(steps: int, passes: int, dtype: str) -> dict[str, dict[str, float]]:
+    """The ESN driving the robot: policy + `env.step` against raw substeps + bare step;
+    and `Esn.step` alone against the bare step."""
+    esn, start_pose = trained_esn(dtype)
+    checkpoint = esn.checkpoint()
+    env = robotmaze.load(time_limit=float("inf"), start=start_pose)
+    policy = EsnPolicy(esn, env.task.robot, CONTROL_TIMESTEP_S)
+    twin, bare = Twin(env), BareReservoir(esn)
+    shape = (passes, steps)
+    ours, floor_physics, floor_reservoir, ours_step = (np.zeros(shape) for _ in range(4))
+    for p in range(passes):
+        esn.restore(checkpoint)
+        timestep = env.reset()
+        policy.reset(timestep.observation)
+        for t in range(steps):
+            obs = timestep.observation
+            floor_reservoir[p, t] = bare.time(policy.inputs(obs))
+            start = time.perf_counter()
+            action = policy(obs)
+            middle = time.perf_counter()
+            floor_physics[p, t] = twin.time(action)
+            resumed = time.perf_counter()
+            timestep = env.step(action)
+            ours[p, t] = middle - start + time.perf_counter() - resumed
+            ours_step[p, t] = middle - start
+    inputs = np.array([policy.inputs(timestep.observation)] * steps)
+    step_only = np.zeros(shape)
+    for p in range(passes):
+        for t in range(steps):
+            start = time.perf_counter()
+            esn.step(inputs[t])
+            step_only[p, t] = time.perf_counter() - start
+    return {
+        "reservoir": _row(step_only, floor_reservoir),
+        "closed_loop": _row(ours, floor_physics + floor_reservoir),
+    }
+
+
+def fit_row(fit_steps: int, repeats: int) -> dict[str, float]:
+    """`Esn.fit` against a bare run over the same W plus the ridge sums and solve [s]."""
+    config = dataclasses.replace(load_config(PRESET), train_steps=fit_steps)
+    rng = np.random.default_rng(0)
+    inputs = rng.uniform(0, 1, (fit_steps, config.n_inputs))
+    targets = np.cumsum(inputs[:, 0] - inputs[:, 7]) * 0.01
+    ours, floor = [], []
+    for _ in range(repeats):
+        bare = BareReservoir(Esn(config, 1))
+        start = time.perf_counter()
+        f = bare.run(inputs)[config.warmup :]
+        y = targets[config.warmup :, None]
+        mean_f, mean_y = f.mean(axis=0), y.mean(axis=0)
+        a = f.T @ f - len(f) * np.outer(mean_f, mean_f)
+        b = f.T @ y - len(f) * np.outer(mean_f, mean_y)
+        linalg.solve(a + config.ridge * np.eye(len(a)), b, assume_a="sym")
+        floor.append(time.perf_counter() - start)
+        del f, a
+        esn = Esn(config, 1)
+        start = time.perf_counter()
+        esn.fit(inputs, targets)
+        ours.append(time.perf_counter() - start)
+        del esn
+    return {"ours_s": min(ours), "floor_s": min(floor), "ratio": min(ours) / min(floor),
+            "steps": fit_steps}  # fmt: skip
+
+
+def recording_row(steps: int) -> dict[str, float]:
+    """`robotmaze.recording.cost.measure`: the 3D fraction is the ratio (the larger)."""
+    measured = cost.measure(steps)
+    return {**measured, "ratio": measured["fraction_3d"]}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--fit-steps", type=int, default=50_000)
+    parser.add_argument("--passes", type=int, default=3)
+    parser.add_argument("--fit-steps", type=int, default=45_000)
+    parser.add_argument("--fit-repeats", type=int, default=1)
+    parser.add_argument("--dtype", choices=sorted(DTYPES), default="float64")
     parser.add_argument("--out", type=Path, default=Path("results/benchmark.json"))
     args = parser.parse_args()
 
-    import mujoco
-    from scipy import sparse
-
-    import robotmaze
-    from robotmaze.control import rollout
-    from robotmaze.control.esn_policy import EsnPolicy
-    from robotmaze.control.tutor import BraitenbergTutor
-    from robotmaze.files import write_json
-    from robotmaze.recording import cost
-    from robotmaze.recording import rollout_log as recording
-    from robotmaze.reservoir.config import load_config
-    from robotmaze.reservoir.network import Esn
-    from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S
-
-    rows: dict[str, dict[str, float]] = {}
-    substeps = round(CONTROL_TIMESTEP_S / PHYSICS_TIMESTEP_S)
-    rng = np.random.default_rng(0)
-
-    # Physics: the task's step against raw MuJoCo.
-    env = robotmaze.load(time_limit=float("inf"))
-    env.reset()
-    model, data = env.physics.model.ptr, env.physics.data.ptr
-    action = np.array([10.0, 10.0])
-
-    def raw(_):
-        for _ in range(substeps):
-            mujoco.mj_step(model, data)
-
-    floor = _per_step_us(raw, args.steps)
-    env.reset()
-    rows["physics"] = {"ours_us": _per_step_us(lambda _: env.step(action), args.steps),
-                       "floor_us": floor}  # fmt: skip
-
-    # Reservoir: Esn.step against a bare sparse matvec of the same matrices.
-    config = load_config("uncued")
-    inputs = rng.uniform(0, 1, (args.fit_steps, config.n_inputs))
-    targets = np.cumsum(inputs[:, 0] - inputs[:, 7]) * 0.01
-    fit_config = dataclasses.replace(config, train_steps=min(args.fit_steps, config.train_steps))
-    net = Esn(fit_config, 0).fit(inputs, targets)
-    w = sparse.csr_array(net.W)
-    win, x = net.Win, np.zeros(config.units)
-
-    def bare(i):
-        nonlocal x
-        x = np.tanh(w @ x + win @ inputs[i])
-
-    rows["reservoir"] = {
-        "ours_us": _per_step_us(lambda i: net.step(inputs[i]), args.steps),
-        "floor_us": _per_step_us(bare, args.steps),
-    }
-
-    # Closed loop: the ESN driving the robot.
-    env = robotmaze.load(time_limit=float("inf"))
-    policy = EsnPolicy(net, env.task.robot, CONTROL_TIMESTEP_S)
-    timestep = env.reset()
-
-    def closed(_):
-        nonlocal timestep
-        timestep = env.step(policy(timestep.observation))
-
-    rows["closed_loop"] = {
-        "ours_us": _per_step_us(closed, args.steps),
-        "floor_us": rows["physics"]["floor_us"] + rows["reservoir"]["floor_us"],
-    }
-
-    # Logging: a tutor rollout written to .rrd in columns, against the rollout itself.
-    env = robotmaze.load(tutor_walls=True, time_limit=float("inf"))
-    tutor = BraitenbergTutor(env.task.robot, CONTROL_TIMESTEP_S)
-    start = time.perf_counter()
-    log = rollout.run(env, tutor, args.steps, progress=False)
-    simulated = time.perf_counter() - start
-    with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        recording.write_rollout(Path(tmp) / "bench.rrd", env.task.layout, log)
-        written = time.perf_counter() - start
-    rows["logging"] = {"ours_us": written / args.steps * 1e6,
-                       "rollout_us": simulated / args.steps * 1e6}  # fmt: skip
-
-    # Recording: with and without the 3D scene, sizes and time against the rollout.
-    measured = cost.measure(args.steps)
-    rows["recording"] = {
-        "ours_us": measured["write_3d_us"] + measured["recorder_us"],
-        "rollout_us": measured["rollout_us"],
-        **{k: v for k, v in measured.items() if k != "rollout_us"},
-    }
-
-    # Fit: a full-length fit against running the reservoir alone over the same steps.
-    long_config = dataclasses.replace(config, train_steps=args.fit_steps)
-    start = time.perf_counter()
-    Esn(long_config, 1).fit(inputs, targets)
-    fit_s = time.perf_counter() - start
-    probe = Esn(long_config, 1)
-    start = time.perf_counter()
-    probe.reservoir.run(inputs)
-    run_s = time.perf_counter() - start
-    rows["fit"] = {"ours_s": fit_s, "reservoir_run_s": run_s, "steps": args.fit_steps}
-
+    rows: dict[str, dict[str, float]] = {"physics": physics_row(args.steps, args.passes)}
+    rows.update(closed_loop_rows(args.steps, args.passes, args.dtype))
+    rows["fit"] = fit_row(args.fit_steps, args.fit_repeats)
+    rows["recording"] = recording_row(args.steps)
     for name, row in rows.items():
-        ours = row.get("ours_us", row.get("ours_s"))
-        ref = row.get("floor_us", row.get("rollout_us", row.get("reservoir_run_s")))
-        row["ratio"] = ours / ref
+        row["target"] = TARGETS.get(name)
+        ours = row.get("ours_us", row.get("ours_s", row.get("write_3d_us")))
+        ref = row.get("floor_us", row.get("floor_s", row.get("rollout_us")))
         unit = "s" if "ours_s" in row else "us"
-        print(f"{name:12s} {ours:10.1f} {unit}  vs {ref:10.1f} {unit}  ({row['ratio']:.2f}x)")
+        target = f"target <= {row['target']}" if row["target"] else ""
+        print(f"{name:12s} {ours:10.2f} {unit} vs {ref:10.2f} {unit}  "
+              f"({row['ratio']:.3f}x) {target}")  # fmt: skip
+    rows["setup"] = {"steps": args.steps, "passes": args.passes, "dtype": args.dtype,
+                     "preset": PRESET}  # fmt: skip
     write_json(args.out, rows)
     print(json.dumps({"written": str(args.out)}))
     return 0
