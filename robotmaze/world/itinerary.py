@@ -32,6 +32,11 @@ LEFT, RIGHT = "L", "R"
 NUM_CUES = 2  # [right_cue, left_cue]
 _SPELLINGS = {"L": LEFT, "A": LEFT, "R": RIGHT, "B": RIGHT}
 RANDOM = "random"  # The sequence word for a random sequence drawn from the seed.
+# Indices of the tutor walls in `maze.TUTOR_WALLS` order (looked up once, used every step).
+_LEFT_UP, _LEFT_DOWN, _RIGHT_UP, _RIGHT_DOWN = (
+    TUTOR_WALLS.index(name)
+    for name in ("tutor_left_up", "tutor_left_down", "tutor_right_up", "tutor_right_down")
+)
 RANDOM_SEQUENCE_LETTERS = 64  # Letters of such a sequence; repeated, one cycle is about
 # 24,000 control steps (64 loops of about 380), so a 50,000-step dataset goes round twice.
 
@@ -159,18 +164,21 @@ class Itinerary:
             self.loop = letter
             self._awaiting_decision = False
 
-        deep_top = y > _middle(zones["top_loop"])
-        deep_bottom = y < _middle(zones["bottom_loop"])
-        if (self.loop == LEFT and deep_top) or (self.loop == RIGHT and deep_bottom):
-            self._walls[TUTOR_WALLS.index("tutor_left_up")] = self.loop == RIGHT
-            self._walls[TUTOR_WALLS.index("tutor_left_down")] = self.loop == LEFT
+        loop = self.loop
+        if (loop == LEFT and y > _middle(zones["top_loop"])) or (
+            loop == RIGHT and y < _middle(zones["bottom_loop"])
+        ):
+            self._walls[_LEFT_UP] = loop == RIGHT
+            self._walls[_LEFT_DOWN] = loop == LEFT
             self._set_right_wall()
-        self.events.extend(new)
+        if new:
+            self.events.extend(new)
         return new
 
     def _set_right_wall(self) -> None:
-        self._walls[TUTOR_WALLS.index("tutor_right_down")] = self.requested == LEFT
-        self._walls[TUTOR_WALLS.index("tutor_right_up")] = self.requested == RIGHT
+        requested = self.requested
+        self._walls[_RIGHT_DOWN] = requested == LEFT
+        self._walls[_RIGHT_UP] = requested == RIGHT
 
 
 def _middle(zone: tuple[float, float, float, float]) -> float:

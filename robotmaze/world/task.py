@@ -134,6 +134,7 @@ class Physics(mjcf.Physics):
         self._chassis_xmat = data.xmat[wiring.chassis]
         self._chassis_xy = data.xpos[wiring.chassis, :2]
         self._qvel = data.qvel
+        self._ctrl = data.ctrl
         self._site_xpos = data.site_xpos
         self._site_xmat = data.site_xmat
         # Which geom pairs are (robot, wall) either way round, so a contact is one lookup.
@@ -142,17 +143,27 @@ class Physics(mjcf.Physics):
 
     def step(self, nstep: int = 1) -> None:
         """dm_control's legacy step, the same MuJoCo calls in the same order (mj_step2, then
-        mj_step nstep - 1 times, then mj_step1) inside its warning check, without its
+        mj_step nstep - 1 times, then mj_step1), and its warning check (`check_invalid_state`:
+        PhysicsError on any new MuJoCo warning) inline, without its context manager and
         attribute lookups per call (about 5 us of a 90 us control step, profiled)."""
         if not self.legacy_step or self._rk4:
             super().step(nstep)
             return
         model, data = self._model_ptr, self._data_ptr
-        with self.check_invalid_state():
-            mujoco.mj_step2(model, data)
-            if nstep > 1:
-                mujoco.mj_step(model, data, nstep - 1)
-            mujoco.mj_step1(model, data)
+        np.copyto(self._warnings_before, self._warnings)
+        mujoco.mj_step2(model, data)
+        if nstep > 1:
+            mujoco.mj_step(model, data, nstep - 1)
+        mujoco.mj_step1(model, data)
+        np.greater(self._warnings, self._warnings_before, out=self._new_warnings)
+        if self._new_warnings.any():  # dm_control reports it (raises or logs), as it would:
+            before = self._warnings_before.copy()
+            with self.check_invalid_state():  # ... comparing with the counts before the step.
+                np.copyto(self._warnings_before, before)
+
+    def set_wheels(self, commands: np.ndarray) -> None:
+        """Sets the (left, right) wheel actuators' controls [rad/s]."""
+        self._ctrl[self.wiring.actuators] = commands
 
     # Accessors.
 
@@ -276,7 +287,7 @@ class EightMaze(base.Task):
         )
 
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
-        physics.data.ctrl[physics.wiring.actuators] = self.perturbations.wheel_gain * action
+        physics.set_wheels(self.perturbations.wheel_gain * action)
 
     def after_step(self, physics: Physics) -> None:
         self.step_count += 1
