@@ -30,6 +30,7 @@ from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from robotmaze.errors import UsageError
 from robotmaze.experiments import cluster
 from robotmaze.learning import dataset
 from robotmaze.learning.dataset import Dataset
@@ -48,6 +49,7 @@ class Failure:
     label: str
     error: str
     details: str = ""
+    usage: bool = False  # A UsageError: bad input, the same for every run.
 
     def to_dict(self) -> dict[str, Any]:
         """The entry of a results JSON's `failed_runs`."""
@@ -66,18 +68,21 @@ class FailedRunsError(Exception):
         )
 
 
-def _describe(error: BaseException) -> str:
+def _describe(error: BaseException) -> tuple[str, str, bool]:
+    """One line naming the error, the traceback, and whether it is a UsageError."""
     text = str(error).strip().splitlines()
-    return f"{type(error).__name__}: {text[0]}" if text else type(error).__name__
+    line = f"{type(error).__name__}: {text[0]}" if text else type(error).__name__
+    details = "".join(traceback.format_exception(error))
+    return line, details, isinstance(error, UsageError)
 
 
-def _indexed(index: int, job: Job[T]) -> tuple[int, T | None, tuple[str, str] | None]:
+def _indexed(index: int, job: Job[T]) -> tuple[int, T | None, tuple[str, str, bool] | None]:
     """A local job's outcome: its result, or its error's description and traceback."""
     try:
         with threadpool_limits(limits=cluster.BLAS_THREADS):
             return index, job(), None
     except Exception as error:  # Reported with its run; the other jobs go on.
-        return index, None, (_describe(error), traceback.format_exc())
+        return index, None, _describe(error)
 
 
 def _local(jobs: Sequence[Job[T]], workers: int) -> Iterator[tuple[int, T | None, Any]]:
@@ -95,8 +100,7 @@ def _on_cluster(
         if error is None:
             yield index, result, None
         else:
-            details = "".join(traceback.format_exception(error))
-            yield index, None, (_describe(error), details)
+            yield index, None, _describe(error)
 
 
 def run_jobs(
@@ -186,12 +190,15 @@ def completed_runs(run: Callable[..., list[T]], **options: Any) -> tuple[list[T]
     command writes the completed runs' results before it reports the failed ones.
 
     Raises:
-      FailedRunsError: when every run failed (nothing to write).
+      UsageError: when every run failed on bad input (the same for all: exit status 2).
+      FailedRunsError: when every run failed otherwise (nothing to write).
     """
     try:
         return run(**options), []
     except FailedRunsError as failed:
         if not failed.completed:
+            if all(f.usage for f in failed.failures):
+                raise UsageError(failed.failures[0].error.removeprefix("UsageError: ")) from None
             raise
         return failed.completed, failed.failures
 
