@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import atexit
 import functools
+import importlib.util
 import logging
 import os
 import sys
@@ -43,6 +44,7 @@ LOCAL = "local"  # The address that starts an embedded LocalCluster.
 # BLAS threads of every job, on either backend: the same sums, so the same numbers, with any
 # number of workers (a sum split over threads rounds differently).
 BLAS_THREADS = 1
+DASHBOARD_ADDRESS = ":8787"  # Dask's usual port (another one when it is taken).
 _SCALARS = (bool, int, float, complex, str, type(None))  # Sent with each job, not scattered.
 _INSTALL_HINT = "install the cluster extra: pip install 'robotmaze[cluster]'"
 _opened: list[Any] = []  # The clients and clusters `connect` made, closed in reverse order.
@@ -75,7 +77,7 @@ def connect(address: str, *, workers: int = 1) -> Client:
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=":0",
+            dashboard_address=DASHBOARD_ADDRESS,
             silence_logs=logging.ERROR,
         )
         client = Client(cluster)
@@ -86,7 +88,9 @@ def connect(address: str, *, workers: int = 1) -> Client:
         except OSError as error:
             raise UsageError(f"cannot reach the Dask scheduler at {address}: {error}") from None
     _opened.append(client)
-    print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
+    served = importlib.util.find_spec("bokeh") is not None  # The dashboard needs Bokeh.
+    hint = "" if served else " (install bokeh to serve it)"
+    print(f"Dask dashboard: {client.dashboard_link}{hint}", file=sys.stderr, flush=True)
     return client
 
 
