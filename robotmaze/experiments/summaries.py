@@ -1,5 +1,6 @@
-"""Small summaries shared by the experiments: mean and variance over runs, numbers for tables,
-whether a run follows its requested sequence, and which runs keep their rollouts."""
+"""Small summaries shared by the experiments: mean and variance over runs, a rate's Wilson
+interval, numbers for tables, whether a run follows its requested sequence, and which runs
+keep their rollouts."""
 
 from __future__ import annotations
 
@@ -15,6 +16,21 @@ def mean_var(values: Iterable[float]) -> dict[str, float]:
     """{"mean", "var"} of the values (population variance, as the paper's tables)."""
     array = np.asarray(list(values), dtype=float)
     return {"mean": float(array.mean()), "var": float(array.var())}
+
+
+WILSON_Z_95 = 1.959963984540054  # The standard normal's 97.5% quantile (a 95% interval).
+
+
+def wilson_interval(successes: int, runs: int, z: float = WILSON_Z_95) -> tuple[float, float]:
+    """The Wilson score interval of a success rate `successes` / `runs` (95% by default):
+    unlike the normal approximation it stays in [0, 1] and is not empty at 0 or N of N.
+    (0, 1) for no runs."""
+    if runs <= 0:
+        return 0.0, 1.0
+    p, n = successes / runs, runs
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
 
 
 def mean_of_scored(values: Iterable[float | None]) -> float | None:
