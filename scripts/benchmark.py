@@ -1,7 +1,7 @@
 """Time the hot loops against their floors, each ratio measured in the same run, on this machine.
 
     python scripts/benchmark.py [--steps 2000] [--passes 3] [--fit-steps 45000]
-                                [--out results/benchmark.json]
+                                [--dtype float64] [--also-float32] [--out results/benchmark.json]
 
 Rows (microseconds per control step unless said otherwise; target = the issue's ratio):
   physics      `env.step` vs its 10 raw `mujoco.mj_step` substeps              (<= 1.2x)
@@ -168,9 +168,9 @@ def closed_loop_rows(steps: int, passes: int, dtype: str) -> dict[str, dict[str,
     }
 
 
-def fit_row(fit_steps: int, repeats: int) -> dict[str, float]:
+def fit_row(fit_steps: int, repeats: int, dtype: str) -> dict[str, float]:
     """`Esn.fit` against a bare run over the same W plus the ridge sums and solve [s]."""
-    config = dataclasses.replace(load_config(PRESET), train_steps=fit_steps)
+    config = dataclasses.replace(load_config(PRESET), train_steps=fit_steps, dtype=dtype)
     rng = np.random.default_rng(0)
     inputs = rng.uniform(0, 1, (fit_steps, config.n_inputs))
     targets = np.cumsum(inputs[:, 0] - inputs[:, 7]) * 0.01
@@ -208,23 +208,29 @@ def main() -> int:
     parser.add_argument("--fit-steps", type=int, default=45_000)
     parser.add_argument("--fit-repeats", type=int, default=1)
     parser.add_argument("--dtype", choices=sorted(DTYPES), default="float64")
+    parser.add_argument("--also-float32", action="store_true",
+                        help="add the reservoir, closed-loop and fit rows in float32")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("results/benchmark.json"))
     args = parser.parse_args()
 
     rows: dict[str, dict[str, float]] = {"physics": physics_row(args.steps, args.passes)}
     rows.update(closed_loop_rows(args.steps, args.passes, args.dtype))
-    rows["fit"] = fit_row(args.fit_steps, args.fit_repeats)
+    rows["fit"] = fit_row(args.fit_steps, args.fit_repeats, args.dtype)
+    if args.also_float32 and args.dtype != "float32":
+        single = closed_loop_rows(args.steps, args.passes, "float32")
+        single["fit"] = fit_row(args.fit_steps, args.fit_repeats, "float32")
+        rows.update({f"{name}_float32": row for name, row in single.items()})
     rows["recording"] = recording_row(args.steps)
     for name, row in rows.items():
-        row["target"] = TARGETS.get(name)
+        row["target"] = TARGETS.get(name.removesuffix("_float32"))
         ours = row.get("ours_us", row.get("ours_s", row.get("write_3d_us")))
         ref = row.get("floor_us", row.get("floor_s", row.get("rollout_us")))
         unit = "s" if "ours_s" in row else "us"
         target = f"target <= {row['target']}" if row["target"] else ""
-        print(f"{name:12s} {ours:10.2f} {unit} vs {ref:10.2f} {unit}  "
+        print(f"{name:20s} {ours:10.2f} {unit} vs {ref:10.2f} {unit}  "
               f"({row['ratio']:.3f}x) {target}")  # fmt: skip
     rows["setup"] = {"steps": args.steps, "passes": args.passes, "dtype": args.dtype,
-                     "preset": PRESET}  # fmt: skip
+                     "preset": PRESET, "fit_steps": args.fit_steps}  # fmt: skip
     write_json(args.out, rows)
     print(json.dumps({"written": str(args.out)}))
     return 0
