@@ -135,7 +135,8 @@ def _hit_while_saving(kind: str, target: Path, signum: int) -> int:
     )  # fmt: skip
     try:
         assert child.stdout.readline().strip() == "ready", child.stderr.read()
-        assert _temporaries(target.parent), "the save should be under way"
+        if kind != "rrd":  # A file-only recording is held in memory until it is complete.
+            assert _temporaries(target.parent), "the save should be under way"
         child.send_signal(signum)
         child.wait(timeout=30)
     finally:
@@ -161,7 +162,9 @@ def test_a_killed_save_is_cleaned_by_the_next_one(kind, tmp_path):
     good = _good_file(kind, target)
     assert _hit_while_saving(kind, target, signal.SIGKILL) == -signal.SIGKILL
     assert target.read_bytes() == good
-    assert len(_temporaries(tmp_path)) == 1  # Nothing can run on SIGKILL...
+    # Nothing can run on SIGKILL: a json or npz save leaves its temporary (a file-only
+    # recording, held in memory until complete, leaves none)...
+    assert len(_temporaries(tmp_path)) == (0 if kind == "rrd" else 1)
     again = _good_file(kind, target)  # ...so the next save of the output removes it.
     assert _temporaries(tmp_path) == []
     if kind != "rrd":  # Recordings carry a fresh id each time.
