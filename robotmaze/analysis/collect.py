@@ -12,7 +12,7 @@ import os
 import numpy as np
 from dm_control.rl import control
 
-from robotmaze.control import body_poses
+from robotmaze.control import body_poses, rollout
 from robotmaze.control.esn_policy import EsnPolicy
 from robotmaze.errors import UsageError
 from robotmaze.reservoir.network import Esn
@@ -67,5 +67,10 @@ def collect(
     trajectory = body_poses.run(  # the bodies' poses too, for the 3D scene
         env, policy, steps, progress=progress, description="analysis", observer=record
     )
+    blown = rollout.unstable(trajectory)
+    if blown is not None:  # The rows after it hold no state: nothing to analyse there.
+        raise UsageError(
+            f"the physics became unstable at step {blown.step} ({blown.label}): no analysis"
+        )
     trajectory.series["esn/heading"] = trajectory.heading_command.copy()
     return trajectory, states, env
