@@ -12,7 +12,14 @@ y < 100 or y > 400) the walls switch for what comes next: the left one closes th
 straight path through the left intersection (so the robot turns into the stem), the
 right one closes the branch not requested next. For "RL" this is exactly the paper's
 alternating switch; for other sequences it counts decisions, as the reference code
-counts stem entries.
+counts stem entries. For an alternation the right wall asks for the loop other than the
+one actually taken last (`wall_request`), so after a wrong loop it asks for the other loop,
+not for a repeat of the wrong one (what counting decisions would ask); the tutor itself
+never takes a wrong loop, so its data are the same either way.
+
+A run that starts mid-course (a closed loop started where training ended) is `prime`d
+from its start pose and the loop in progress, so a start past the stem counts its first
+decision and a start in a loop knows which loop it is in.
 
 Cues: [right_cue, left_cue], the requested next letter, lit while the robot is in the
 stem band (the stem zone's y range, across the whole maze width), off elsewhere.
@@ -104,6 +111,7 @@ class Itinerary:
     decisions: list[str] = dataclasses.field(default_factory=list)
     completed: list[str] = dataclasses.field(default_factory=list)
     events: list[Event] = dataclasses.field(default_factory=list)
+    previous: str = ""  # The loop in progress (or last taken) at a primed start.
     _in_stem: bool = False
     _awaiting_decision: bool = False
     _walls: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(4, dtype=bool))
@@ -114,8 +122,23 @@ class Itinerary:
 
     @property
     def requested(self) -> str:
-        """The letter the sequence asks for at the next decision."""
+        """The letter the sequence asks for at the next decision (what the cue shows and
+        the summaries score against)."""
         return self.sequence[len(self.decisions) % len(self.sequence)]
+
+    @property
+    def wall_request(self) -> str:
+        """The letter the right tutor wall asks for at the next decision.
+
+        For an alternation (every letter differs from the one before, cyclically: "RL") it
+        is the loop other than the last one actually taken (or than the loop the run was
+        primed with, before any decision), so after a wrong loop the walls ask for the
+        other loop, not for a repeat. Otherwise, and before any loop, `requested`.
+        """
+        last = self.decisions[-1] if self.decisions else self.previous
+        if last and _alternates(self.sequence):
+            return RIGHT if last == LEFT else LEFT
+        return self.requested
 
     def requested_letters(self, count: int) -> str:
         """The letters requested at the first `count` decisions."""
@@ -133,6 +156,27 @@ class Itinerary:
         if ymin <= y <= ymax:
             cue[0 if self.requested == RIGHT else 1] = 1.0
         return cue
+
+    def prime(self, x: float, y: float, previous: str = "") -> None:
+        """Sets the state for a start mid-course at (x, y), before the first `update`.
+
+        `previous` is the loop in progress there, or the last one taken ("" if unknown).
+        In a loop zone the loop is that zone's (its left tutor wall set, as deep in that
+        loop); in the left intersection or the stem it is `previous`; in the right
+        intersection (past the stem) a decision is due, so the first loop entered counts.
+        """
+        if previous and previous not in (LEFT, RIGHT):
+            raise UsageError(f"the loop in progress must be L, R or empty, got {previous!r}")
+        for letter, zone in ((LEFT, "top_loop"), (RIGHT, "bottom_loop")):
+            if self.layout.zone_contains(zone, x, y):
+                previous = letter
+        self.previous = self.loop = previous
+        self._in_stem = self.layout.zone_contains("stem", x, y)
+        self._awaiting_decision = self.layout.zone_contains("right_intersection", x, y)
+        if previous and not self._awaiting_decision:
+            self._walls[_LEFT_UP] = previous == RIGHT
+            self._walls[_LEFT_DOWN] = previous == LEFT
+        self._set_right_wall()
 
     def update(self, step: int, x: float, y: float) -> list[Event]:
         """Advances the itinerary to the robot's position after control step `step`.
@@ -176,9 +220,16 @@ class Itinerary:
         return new
 
     def _set_right_wall(self) -> None:
-        requested = self.requested
+        requested = self.wall_request
         self._walls[_RIGHT_DOWN] = requested == LEFT
         self._walls[_RIGHT_UP] = requested == RIGHT
+
+
+def _alternates(sequence: str) -> bool:
+    """Whether every letter differs from the one before it, cyclically ("RL", "LRLR")."""
+    return len(sequence) % 2 == 0 and all(
+        a != b for a, b in zip(sequence, sequence[1:] + sequence[0], strict=True)
+    )
 
 
 def _middle(zone: tuple[float, float, float, float]) -> float:

@@ -231,6 +231,7 @@ class EightMaze(base.Task):
         start: tuple[float, float, float] | None = None,
         perturbations: Perturbations | None = None,
         random: int | np.random.RandomState | None = None,
+        start_loop: str = "",
     ) -> None:
         """Creates the task.
 
@@ -246,6 +247,9 @@ class EightMaze(base.Task):
           perturbations: the run-time ones (sensor noise, wheel gain) are applied here;
             the model-side ones by `load` (see `variations`).
           random: seed or RandomState for everything random in the task.
+          start_loop: the loop in progress (or last taken) at `start`, "" if unknown; with a
+            `start`, the itinerary is primed from it and the start pose (`Itinerary.prime`),
+            so a run starting past the stem counts its first decision.
         """
         super().__init__(random=random)
         self.robot = robot
@@ -256,6 +260,7 @@ class EightMaze(base.Task):
         self.sequence = sequence
         self.start = start
         self.perturbations = perturbations or Perturbations()
+        self.start_loop = start_loop
         self.itinerary = Itinerary(layout, sequence)
         self.step_count = 0
         self.collided = False
@@ -272,6 +277,8 @@ class EightMaze(base.Task):
             start = (float(x), float(y), 0.0)
         physics.set_pose(*start)
         self.itinerary = Itinerary(self.layout, self.sequence)
+        if self.start is not None:  # Mid-course (the start site is in the stem, unprimed).
+            self.itinerary.prime(float(start[0]), float(start[1]), self.start_loop)
         self._heading = self._yaw = float(start[2])
         self.step_count = -1  # after_step below advances it to 0 (the initial state).
         super().initialize_episode(physics)
@@ -413,7 +420,8 @@ def load(
       time_limit: episode length [s] (one control step is `CONTROL_TIMESTEP_S`).
       perturb: perturbations of the robot, as `variations.parse` reads them
         ("friction=0.5,sensor_noise=0.02") or a `variations.Perturbations`.
-      **task_options: passed to `EightMaze` (tutor_walls, cues, sequence, start).
+      **task_options: passed to `EightMaze` (tutor_walls, cues, sequence, start,
+        start_loop).
 
     Returns:
       A `dm_control.rl.control.Environment`; its `.task` is the `EightMaze`.
