@@ -52,8 +52,8 @@ class Failure:
     usage: bool = False  # A UsageError: bad input, the same for every run.
 
     def to_dict(self) -> dict[str, Any]:
-        """The entry of a results JSON's `failed_runs`."""
-        return {"run": self.label, "error": self.error}
+        """The entry of a results JSON's `failed_runs` (the traceback to debug a worker)."""
+        return {"run": self.label, "error": self.error, "traceback": self.details}
 
 
 class FailedRunsError(Exception):
