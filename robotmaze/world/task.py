@@ -137,9 +137,15 @@ class Physics(mjcf.Physics):
         self._ctrl = data.ctrl
         self._site_xpos = data.site_xpos
         self._site_xmat = data.site_xmat
-        # Which geom pairs are (robot, wall) either way round, so a contact is one lookup.
-        wall, robot = wiring.wall_geom, wiring.robot_geom
-        self._wall_robot = np.outer(wall, robot) | np.outer(robot, wall)
+        # The (robot, wall) geom pairs either way round, so a contact is one set lookup.
+        walls, robot = np.flatnonzero(wiring.wall_geom), np.flatnonzero(wiring.robot_geom)
+        pairs = [(int(w), int(r)) for w in walls for r in robot]
+        self._wall_robot = frozenset(pairs + [(r, w) for w, r in pairs])
+        # The rangefinders' sensordata, a view when they are consecutive (they are in the
+        # shipped robots), else read by index.
+        adr = wiring.sensor_adr
+        consecutive = len(adr) > 0 and np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr)))
+        self._ranges_raw = data.sensordata[adr[0] : adr[0] + len(adr)] if consecutive else None
 
     def step(self, nstep: int = 1) -> None:
         """dm_control's legacy step, the same MuJoCo calls in the same order (mj_step2, then
@@ -169,7 +175,9 @@ class Physics(mjcf.Physics):
 
     def range_distances(self) -> np.ndarray:
         """(8,) distance to the nearest wall along each ray [m], cutoff if none in range."""
-        raw = self._sensordata[self.wiring.sensor_adr]
+        raw = self._ranges_raw
+        if raw is None:
+            raw = self._sensordata[self.wiring.sensor_adr]
         return np.where(raw < 0, self.wiring.cutoffs, np.minimum(raw, self.wiring.cutoffs))
 
     def rays(self) -> tuple[np.ndarray, np.ndarray]:
@@ -201,8 +209,8 @@ class Physics(mjcf.Physics):
         data = self._data_ptr
         if data.ncon == 0:
             return False
-        pairs = data.contact.geom
-        return bool(self._wall_robot[pairs[:, 0], pairs[:, 1]].any())
+        wall_robot = self._wall_robot
+        return any((a, b) in wall_robot for a, b in data.contact.geom.tolist())
 
     def set_pose(self, x: float, y: float, heading: float) -> None:
         """Places the robot on the floor at (x, y) facing `heading`, at rest."""
