@@ -8,7 +8,9 @@ Rows (microseconds per control step unless said otherwise; target = the issue's 
   reservoir    `Esn.step` vs a bare NumPy/SciPy leaky step, same W, same dtype (information)
   closed_loop  ESN policy + `env.step` vs raw substeps + bare reservoir step     (<= 1.15x)
   fit          `Esn.fit` on `--fit-steps` steps vs a bare reservoir run + the
-               ridge sums F^T F, F^T y and one symmetric solve [s]             (<= 1.1x)
+               ridge sums F^T F, F^T y and one symmetric solve [CPU s: a long
+               run's wall time on a shared machine is mostly the others'; wall
+               times are kept too]                                             (<= 1.1x)
   recording    writing a tutor rollout's .rrd, as a fraction of the rollout
                (`robotmaze.recording.cost`: 2D, and 3D scene with its recorder)  (<= 5%)
 
@@ -174,24 +176,27 @@ def fit_row(fit_steps: int, repeats: int, dtype: str) -> dict[str, float]:
     rng = np.random.default_rng(0)
     inputs = rng.uniform(0, 1, (fit_steps, config.n_inputs))
     targets = np.cumsum(inputs[:, 0] - inputs[:, 7]) * 0.01
-    ours, floor = [], []
+    ours, floor, ours_wall, floor_wall = [], [], [], []
     for _ in range(repeats):
         bare = BareReservoir(Esn(config, 1))
-        start = time.perf_counter()
+        start, wall = time.process_time(), time.perf_counter()
         f = bare.run(inputs)[config.warmup :]
         y = targets[config.warmup :, None]
         mean_f, mean_y = f.mean(axis=0), y.mean(axis=0)
         a = f.T @ f - len(f) * np.outer(mean_f, mean_f)
         b = f.T @ y - len(f) * np.outer(mean_f, mean_y)
         linalg.solve(a + config.ridge * np.eye(len(a)), b, assume_a="sym")
-        floor.append(time.perf_counter() - start)
+        floor.append(time.process_time() - start)
+        floor_wall.append(time.perf_counter() - wall)
         del f, a
         esn = Esn(config, 1)
-        start = time.perf_counter()
+        start, wall = time.process_time(), time.perf_counter()
         esn.fit(inputs, targets)
-        ours.append(time.perf_counter() - start)
+        ours.append(time.process_time() - start)
+        ours_wall.append(time.perf_counter() - wall)
         del esn
     return {"ours_s": min(ours), "floor_s": min(floor), "ratio": min(ours) / min(floor),
+            "ours_wall_s": min(ours_wall), "floor_wall_s": min(floor_wall),
             "steps": fit_steps}  # fmt: skip
 
 
