@@ -10,7 +10,14 @@ from typing import Any
 import numpy as np
 
 from robotmaze.analysis.figures import FIGURES
-from robotmaze.cli.arguments import add_world_arguments, noise_rad, npz_path, seed, steps
+from robotmaze.cli.arguments import (
+    add_world_arguments,
+    noise_rad,
+    non_negative_int,
+    npz_path,
+    seed,
+    steps,
+)
 from robotmaze.control import body_poses, rollout
 from robotmaze.control.esn_policy import load_esn_policy
 from robotmaze.control.tutor import BraitenbergTutor
@@ -20,6 +27,7 @@ from robotmaze.files import check_outputs, write_json
 from robotmaze.learning import dataset, training
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording import streams
+from robotmaze.reservoir.config import TRAINING_METHODS
 from robotmaze.world.itinerary import resolve_sequence
 from robotmaze.world.robot import check_robot, resolve
 from robotmaze.world.task import load
@@ -131,7 +139,12 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     out = args.out
     check_outputs(out, out.with_suffix(".json"), inputs=[args.data, args.config])
-    model, result = training.train_file(args.data, args.config, args.seed)
+    method = {
+        "method": args.method,
+        "dagger_rounds": args.dagger_rounds,
+        "dagger_steps": args.dagger_steps,
+    }
+    model, result = training.train_file(args.data, args.config, args.seed, **method)
     model.save(out, extra=result["extra"])
     report = {
         "model": str(out),
@@ -143,6 +156,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "timings": result["timings"],
         **{k: result["extra"][k] for k in ("data_sha256", "closed_loop_start")},
     }
+    if "on_policy" in result["extra"]:  # Only after on-policy training: plain is unchanged.
+        report["on_policy"] = result["extra"]["on_policy"]
     write_json(out.with_suffix(".json"), report)
     m = result["metrics"]
     print(
@@ -260,10 +275,28 @@ def _add_train(sub: Any) -> None:
         "--config",
         default="uncued_physics",
         help="preset (uncued_physics: tuned for the physical maze, the default; cued_physics: "
-        "its cued twin for experiment 2; uncued, cued: the paper's table; uncued_code: the "
+        "its cued twin for experiment 2; uncued_dagger: leak 0.1, (cos, sin) target and "
+        "on-policy training (issue 12); uncued, cued: the paper's table; uncued_code: the "
         "authors' code) or a TOML file",
     )
     p.add_argument("--seed", type=seed, default=0, help="decides every reservoir matrix")
+    p.add_argument(
+        "--method",
+        choices=TRAINING_METHODS,
+        help="plain: ridge on the tutor data (the paper's cloning); dagger: then on-policy "
+        "rounds, the tutor labelling the ESN's own closed loop (default: the config's "
+        "`training`, plain for every preset but uncued_dagger)",
+    )
+    p.add_argument(
+        "--dagger-rounds",
+        type=non_negative_int,
+        help="on-policy rounds (default: the config's dagger_rounds, 3)",
+    )
+    p.add_argument(
+        "--dagger-steps",
+        type=steps,
+        help="closed-loop steps per on-policy round (default: the config's dagger_steps, 8000)",
+    )
     p.add_argument(
         "--out", required=True, type=npz_path, help="model .npz path (a .json report beside it)"
     )

@@ -14,17 +14,25 @@ that requested another letter there would contradict a decision already half tak
 the reservoir runs on open loop (the recorded inputs) from the end of training to the
 step the robot enters the next loop, and the closed loop starts there, the next request
 still ahead of it.
+
+The training method is the config's (`EsnConfig.training`, overridable in `train`):
+"plain" fits the readout on the tutor data only (the paper's cloning, every result so
+far), "dagger" then refits it on the ESN's own closed loop labelled by the tutor
+(`robotmaze.learning.on_policy`), before the open-loop test.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from robotmaze.errors import UsageError
+from robotmaze.learning import on_policy
 from robotmaze.learning.dataset import Dataset, file_sha256
 from robotmaze.reservoir import series, targets
 from robotmaze.reservoir.config import EsnConfig, load_config
@@ -34,8 +42,16 @@ from robotmaze.reservoir.network import Esn
 TEST_CHUNK_STEPS = 4096  # Steps per open-loop test run when only outputs are kept (memory).
 
 
+Refine = Callable[[Esn], dict[str, Any]]  # A step after the plain fit (on-policy training).
+
+
 def train_and_evaluate(
-    inputs: np.ndarray, headings: np.ndarray, config: EsnConfig, seed: int
+    inputs: np.ndarray,
+    headings: np.ndarray,
+    config: EsnConfig,
+    seed: int,
+    *,
+    refine: Refine | None = None,
 ) -> tuple[Esn, dict[str, Any]]:
     """Builds an ESN, fits it on the first `train_steps` steps, tests it open loop on the rest.
 
@@ -50,6 +66,9 @@ def train_and_evaluate(
       headings: (T,) or (T, 1), the tutor's unwrapped heading [rad].
       config: hyperparameters.
       seed: decides every matrix and the noise.
+      refine: run on the fitted ESN (its training samples kept in `training_set`) before
+        the test, e.g. on-policy rounds; its report goes into the result's "refine", its
+        time into "refine_seconds".
 
     Returns:
       (esn, result) where result holds: "metrics" (see `metrics`, on the test block, of the
@@ -72,8 +91,11 @@ def train_and_evaluate(
     start = time.perf_counter()
     esn = Esn(config, seed)
     built = time.perf_counter()
-    esn.fit(x, y)
+    esn.fit(x, y, keep_states=refine is not None)
     fitted = time.perf_counter()
+    refined = refine(esn) if refine is not None else None
+    esn.training_set = None  # Half a GB at 45,000 steps: not kept past the refinement.
+    after_refine = time.perf_counter()
     end_of_training = esn.checkpoint()
     outputs = _test_outputs(esn, x[config.train_steps :])
     ran = time.perf_counter()
@@ -94,9 +116,12 @@ def train_and_evaluate(
         "timings": {
             "build_seconds": built - start,
             "fit_seconds": fitted - built,
-            "run_seconds": ran - fitted,
+            "run_seconds": ran - after_refine,
         },
     }
+    if refine is not None:
+        result["refine"] = refined
+        result["timings"]["refine_seconds"] = after_refine - fitted
     return esn, result
 
 
@@ -110,20 +135,38 @@ def _test_outputs(esn: Esn, inputs: np.ndarray) -> np.ndarray:
 
 
 def train(
-    data: Dataset, config: EsnConfig, seed: int, *, data_sha256: str = ""
+    data: Dataset,
+    config: EsnConfig,
+    seed: int,
+    *,
+    data_sha256: str = "",
+    method: str | None = None,
+    dagger_rounds: int | None = None,
+    dagger_steps: int | None = None,
 ) -> tuple[Esn, dict[str, Any]]:
     """Fits an ESN on `data` and tests it open loop.
 
+    `method`, `dagger_rounds` and `dagger_steps` override the config's `training`,
+    `dagger_rounds` and `dagger_steps` (None: the config's); the model's config records
+    what was used. With "dagger" the on-policy rounds run in the world `data` was recorded
+    in (`on_policy.World.of`).
+
     Returns:
       The ESN (its state where training ended) and the result of `train_and_evaluate`,
-      plus "extra": what the model file keeps with the model.
+      plus "extra": what the model file keeps with the model (with "on_policy", the
+      rounds' report, after on-policy training).
 
     Raises:
-      UsageError: unless the config takes the robot's inputs (`EsnConfig.check_robot_inputs`).
+      UsageError: unless the config takes the robot's inputs (`EsnConfig.check_robot_inputs`),
+        or on a bad method or round count.
     """
+    config = with_method(config, method, dagger_rounds, dagger_steps)
     config.check_robot_inputs()
     inputs = data.inputs(cues=config.cued)
-    model, result = train_and_evaluate(inputs, data.target, config, seed)
+    refine = None
+    if config.training == "dagger":
+        refine = _dagger_refine(data, config)
+    model, result = train_and_evaluate(inputs, data.target, config, seed, refine=refine)
     start = config.train_steps
     if config.cued:
         start = _cued_start(data.decision_steps, config.train_steps, len(inputs))
@@ -137,7 +180,38 @@ def train(
         "open_loop": result["metrics"],
         "cued": config.cued,
     }
+    if refine is not None:
+        result["extra"]["on_policy"] = result["refine"]
     return model, result
+
+
+def with_method(
+    config: EsnConfig,
+    method: str | None = None,
+    dagger_rounds: int | None = None,
+    dagger_steps: int | None = None,
+) -> EsnConfig:
+    """`config` with the given training keys replaced (None keeps the config's)."""
+    changes = {"training": method, "dagger_rounds": dagger_rounds, "dagger_steps": dagger_steps}
+    changes = {key: value for key, value in changes.items() if value is not None}
+    return dataclasses.replace(config, **changes) if changes else config
+
+
+def _dagger_refine(data: Dataset, config: EsnConfig) -> Refine:
+    """The on-policy rounds of `config` on `data`'s world, as a `train_and_evaluate` step."""
+    if config.cued:
+        raise UsageError('training = "dagger" is for uncued ESNs (it never shows a cue)')
+
+    def refine(esn: Esn) -> dict[str, Any]:
+        return on_policy.dagger(
+            esn,
+            data,
+            esn.training_set,
+            rounds=config.dagger_rounds,
+            steps=config.dagger_steps,
+        )
+
+    return refine
 
 
 def _cued_start(decision_steps: np.ndarray, train_steps: int, steps: int) -> int:
@@ -167,9 +241,10 @@ def _cued_start(decision_steps: np.ndarray, train_steps: int, steps: int) -> int
 
 
 def train_file(
-    data_path: str | os.PathLike, config_name: str, seed: int
+    data_path: str | os.PathLike, config_name: str, seed: int, **method: Any
 ) -> tuple[Esn, dict[str, Any]]:
-    """`train` on a dataset file with a named preset or a TOML config."""
+    """`train` on a dataset file with a named preset or a TOML config; `method` holds
+    `train`'s method, dagger_rounds and dagger_steps overrides."""
     data = Dataset.load(data_path)
     config = load_config(config_name)
-    return train(data, config, seed, data_sha256=file_sha256(data_path))
+    return train(data, config, seed, data_sha256=file_sha256(data_path), **method)

@@ -29,7 +29,21 @@ from robotmaze.world.robot import NUM_RANGEFINDERS
 NOISE_PLACEMENTS = ("post_leak", "pre_activation")
 DTYPES = ("float64", "float32")  # Of the reservoir's matrices and states (`reservoir.update`).
 DEFAULT_DTYPE = "float64"
-PRESET_NAMES = ("uncued", "cued", "uncued_code", "uncued_physics", "cued_physics")
+PRESET_NAMES = (
+    "uncued",
+    "cued",
+    "uncued_code",
+    "uncued_physics",
+    "cued_physics",
+    "uncued_dagger",
+)
+# How the readout is trained (`robotmaze.learning.training`): "plain", ridge on the tutor
+# data alone (the paper's cloning), or "dagger", then on-policy rounds on the ESN's own
+# closed loop labelled by the tutor (`robotmaze.learning.on_policy`).
+TRAINING_METHODS = ("plain", "dagger")
+# The training keys and their defaults; `to_dict` leaves them out at these values, so the
+# config of every model file written before they existed is unchanged.
+TRAINING_DEFAULTS = {"training": "plain", "dagger_rounds": 3, "dagger_steps": 8000}
 CUED_INPUTS = NUM_RANGEFINDERS + NUM_CUES  # Sensors, then the cues of experiment 2.
 ROBOT_INPUT_COUNTS = (NUM_RANGEFINDERS, CUED_INPUTS)  # What a robot's ESN can take.
 # W holds units^2 * rc_connectivity weights and the readout's ridge matrix (units + inputs)^2
@@ -76,6 +90,10 @@ class EsnConfig:
       dtype: "float64" (every result so far) or "float32", the type the reservoir runs in
         (the same matrices drawn from the seed, cast; the readout stays float64). Left out
         of `to_dict` when it is the default, so files written before it existed are unchanged.
+      training: "plain" (ridge on the tutor data: the paper's cloning) or "dagger" (then
+        `dagger_rounds` on-policy rounds of `dagger_steps` closed-loop steps each, see
+        `robotmaze.learning.on_policy`). These three are left out of `to_dict` at their
+        defaults, as `dtype` is.
     """
 
     spectral_radius: float
@@ -95,6 +113,9 @@ class EsnConfig:
     input_to_readout: bool = True
     target: str = "heading"
     dtype: str = DEFAULT_DTYPE
+    training: str = "plain"
+    dagger_rounds: int = 3
+    dagger_steps: int = 8000
 
     @property
     def n_outputs(self) -> int:
@@ -134,6 +155,9 @@ class EsnConfig:
         data = dataclasses.asdict(self)
         if data["dtype"] == DEFAULT_DTYPE:
             del data["dtype"]
+        for key, default in TRAINING_DEFAULTS.items():
+            if data[key] == default:
+                del data[key]
         return data
 
     @classmethod
@@ -197,6 +221,9 @@ def _check_range(config: EsnConfig) -> None:
         ("train_steps", config.train_steps > config.warmup, "> warmup"),
         ("target", config.target in targets.TARGETS, f"one of {targets.TARGETS}"),
         ("dtype", config.dtype in DTYPES, f"one of {DTYPES}"),
+        ("training", config.training in TRAINING_METHODS, f"one of {TRAINING_METHODS}"),
+        ("dagger_rounds", 0 <= config.dagger_rounds <= 100, "in [0, 100]"),
+        ("dagger_steps", 1 <= config.dagger_steps <= 1_000_000, "in [1, 1,000,000]"),
     ]
     for name, ok, rule in rules:
         if not ok:

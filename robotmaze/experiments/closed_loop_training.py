@@ -1,0 +1,266 @@
+"""Plain cloning against on-policy training (issue 12): how often the uncued ESN alternates.
+
+For every data seed a tutor dataset (the reference alternation, 50,000 steps) is recorded;
+for every ESN seed two models are trained on it: the paper's plain cloning
+(`uncued_physics`) and the on-policy recipe (`uncued_dagger`: leak 0.1, (cos, sin) target,
+DAgger rounds). Each drives alone from where its training ended for `long_steps` steps, as
+experiment 1's closed loop does (`closed_loop.drive`). A run "alternates for N steps" when
+its first failure (collision, off course, repeated decision, stall) comes at step N or later,
+so the `steps` (7000) score is read off the same run as the `long_steps` (20,000) one: the
+closed loop is deterministic, and a failure before step N is the same in both.
+
+The rates come with 95% Wilson intervals (`summaries.wilson_interval`), and the cost with
+them: the on-policy training's time (fit plus rounds) against the plain fit's. The
+recording shows a run that fails under plain cloning next to the same seeds trained on
+policy.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rerun.blueprint as rrb
+
+from robotmaze.experiments import runs as jobs
+from robotmaze.experiments.closed_loop import drive
+from robotmaze.experiments.summaries import wilson_interval
+from robotmaze.files import write_json, write_text
+from robotmaze.learning import dataset
+from robotmaze.learning.training import train
+from robotmaze.recording import rollout_log as recording
+from robotmaze.reservoir.config import load_config
+from robotmaze.world.task import load
+
+METHODS = {"plain": "uncued_physics", "dagger": "uncued_dagger"}  # method -> preset
+STEPS, LONG_STEPS = 7000, 20_000  # The issue's two closed-loop lengths.
+DATA_STEPS = 50_000  # Of each tutor dataset (as experiment 1's).
+
+
+def alternates_for(summary: dict[str, Any], steps: int) -> bool:
+    """Whether the run had no failure before step `steps` (and ran that long)."""
+    failure = summary["first_failure_step"]
+    return summary["steps"] >= steps and (failure is None or failure >= steps)
+
+
+def data_seed_job(
+    data_seed: int,
+    esn_seeds: Sequence[int],
+    *,
+    steps: int,
+    long_steps: int,
+    robot: str | None = None,
+    perturb: str | None = None,
+) -> dict[str, Any]:
+    """Every (method, ESN seed) run on the dataset of `data_seed`; with the rollouts
+    (first `steps` steps) of the first ESN seed that fails plainly and passes on policy."""
+    began = time.perf_counter()
+    data, _ = dataset.generate(
+        robot, steps=DATA_STEPS, seed=data_seed, perturb=perturb, progress=False
+    )
+    data_seconds = time.perf_counter() - began
+    rows, shown = [], None
+    for esn_seed in esn_seeds:
+        logs = {}
+        for method, preset in METHODS.items():
+            model, result = train(data, load_config(preset), esn_seed)
+            start = result["extra"]["closed_loop_start"]
+            summary, log = drive(model, start, long_steps, robot=robot, perturb=perturb)
+            timings = result["timings"]
+            rows.append(
+                {
+                    "data_seed": data_seed,
+                    "esn_seed": esn_seed,
+                    "method": method,
+                    "preset": preset,
+                    "alternates": alternates_for(summary, steps),
+                    "alternates_long": alternates_for(summary, long_steps),
+                    "first_failure_step": summary["first_failure_step"],
+                    "first_failure_kind": summary["first_failure_kind"],
+                    "decisions": summary["decisions"],
+                    "collisions": summary["collisions"],
+                    "fit_seconds": timings["fit_seconds"],
+                    "on_policy_seconds": timings.get("refine_seconds", 0.0),
+                    "on_policy": _round_failures(result.get("refine")),
+                }
+            )
+            logs[method] = (summary, log.truncated(min(steps, log.steps)))
+        if shown is None and not rows[-2]["alternates"] and rows[-1]["alternates"]:
+            shown = {"esn_seed": esn_seed, "runs": logs}
+    return {"data_seed": data_seed, "rows": rows, "data_seconds": data_seconds, "shown": shown}
+
+
+def _round_failures(report: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """Per on-policy round: its rollouts and failures (counts by kind)."""
+    if not report:
+        return []
+    out = []
+    for r in report["rounds"]:
+        kinds: dict[str, int] = {}
+        for failure in r["failures"]:
+            kinds[failure["kind"]] = kinds.get(failure["kind"], 0) + 1
+        out.append({"rollouts": r["rollouts"], "failures": kinds})
+    return out
+
+
+def summarize(rows: Sequence[dict[str, Any]], steps: int, long_steps: int) -> dict[str, Any]:
+    """Per method: alternating runs out of N at both lengths with Wilson intervals, and the
+    mean training time; plus the cost ratio (on-policy training over the plain fit)."""
+    table = {}
+    for method in METHODS:
+        mine = [r for r in rows if r["method"] == method]
+        entry: dict[str, Any] = {"preset": METHODS[method], "runs": len(mine)}
+        for key, length in (("alternates", steps), ("alternates_long", long_steps)):
+            k = sum(r[key] for r in mine)
+            entry[f"{key}"] = {
+                "steps": length,
+                "k": k,
+                "n": len(mine),
+                "wilson_95": [round(v, 4) for v in wilson_interval(k, len(mine))],
+            }
+        entry["train_seconds"] = float(
+            np.mean([r["fit_seconds"] + r["on_policy_seconds"] for r in mine])
+        )
+        table[method] = entry
+    plain, dagger = table["plain"]["train_seconds"], table["dagger"]["train_seconds"]
+    return {"methods": table, "cost_ratio": dagger / plain if plain else None}
+
+
+def run(
+    data_seeds: Sequence[int],
+    esn_seeds: Sequence[int],
+    *,
+    steps: int = STEPS,
+    long_steps: int = LONG_STEPS,
+    workers: int = 1,
+    scheduler: str | None = None,
+    robot: str | None = None,
+    perturb: str | None = None,
+) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The comparison (one job per data seed); returns the results and the pair shown."""
+    began = time.perf_counter()
+    job_list = [
+        functools.partial(
+            data_seed_job,
+            seed,
+            list(esn_seeds),
+            steps=steps,
+            long_steps=long_steps,
+            robot=robot,
+            perturb=perturb,
+        )
+        for seed in data_seeds
+    ]
+    done = jobs.run_jobs(
+        job_list,
+        workers=workers,
+        scheduler=scheduler,
+        labels=[f"data seed {s}" for s in data_seeds],
+        description="data seeds",
+        unit="seed",
+    )
+    rows = [row for d in done for row in d["rows"]]
+    shown = next(({"data_seed": d["data_seed"], **d["shown"]} for d in done if d["shown"]), None)
+    results = {
+        "data_seeds": list(data_seeds),
+        "esn_seeds": list(esn_seeds),
+        "robot": robot,
+        "perturb": perturb,
+        **summarize(rows, steps, long_steps),
+        "runs": rows,
+        "timings": {
+            "total_seconds": time.perf_counter() - began,
+            "data_seconds": float(np.mean([d["data_seconds"] for d in done])),
+        },
+    }
+    return results, shown
+
+
+def markdown(results: dict[str, Any], command: str = "") -> str:
+    """The results as a markdown report: the table, the cost, every run."""
+    lines = [
+        "# Closed-loop training: plain cloning against on-policy training (issue 12)",
+        "",
+        f"Data seeds {results['data_seeds']} x ESN seeds {results['esn_seeds']}, "
+        f"robot {results['robot'] or 'reference'}, perturbations {results['perturb'] or 'none'}. "
+        "Each model drives alone from where its training ended; a run alternates for N "
+        "steps when its first failure (collision, off course, repeated decision, stall) "
+        "is at step N or later.",
+        "",
+    ]
+    if command:
+        lines += [f"Command: `{command}`", ""]
+    first = next(iter(results["methods"].values()))
+    short, long = first["alternates"]["steps"], first["alternates_long"]["steps"]
+    lines += [
+        f"| method | preset | alternates {short} steps (95% Wilson) | {long} steps (95% Wilson) "
+        "| training time [s] |",
+        "|---|---|---|---|---|",
+    ]
+    for method, entry in results["methods"].items():
+        cells = []
+        for key in ("alternates", "alternates_long"):
+            e = entry[key]
+            low, high = e["wilson_95"]
+            cells.append(f"{e['k']}/{e['n']} [{low:.2f}, {high:.2f}]")
+        lines.append(
+            f"| {method} | {entry['preset']} | {cells[0]} | {cells[1]} "
+            f"| {entry['train_seconds']:.0f} |"
+        )
+    ratio = results["cost_ratio"]
+    lines += [
+        "",
+        f"Cost: on-policy training (fit + rounds) takes {ratio:.2f}x the plain fit "
+        "(mean wall clock per model, on the shared machine; the tutor data not counted).",
+        "",
+        "| data seed | ESN seed | method | first failure | kind | decisions |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results["runs"]:
+        lines.append(
+            f"| {r['data_seed']} | {r['esn_seed']} | {r['method']} | "
+            f"{r['first_failure_step'] if r['first_failure_step'] is not None else '-'} | "
+            f"{r['first_failure_kind'] or '-'} | `{r['decisions'][:24] or '-'}` |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_recording(path: str | os.PathLike, shown: dict[str, Any], layout: Any) -> None:
+    """The failing plain run and the on-policy run of the same seeds, side by side."""
+    title = f"data seed {shown['data_seed']}, ESN seed {shown['esn_seed']}"
+    views = [
+        recording.rollout_view(method, maze_size=layout.size, name=f"{method} ({title})")
+        for method in METHODS
+    ]
+    side_by_side = rrb.Horizontal(*views, name="plain vs on-policy")
+    with recording.recording_file(
+        str(path), recording.blueprint(side_by_side), recording_name="closed-loop training"
+    ) as rec:
+        for method, (summary, log) in shown["runs"].items():
+            recording.log_rollout(
+                rec,
+                layout,
+                log,
+                prefix=method,
+                description=f"# {method} ({title})\n\nESN alone, {log.steps} steps shown. "
+                f"First failure {summary['first_failure_step']} "
+                f"({summary['first_failure_kind']}), decisions `{summary['decisions']}`.",
+            )
+
+
+def write_outputs(
+    results: dict[str, Any],
+    shown: dict[str, Any] | None,
+    out: str | os.PathLike,
+    rrd: str | os.PathLike | None,
+    command: str = "",
+) -> None:
+    """results JSON, its markdown twin, and (if a pair is shown and `rrd`) the recording."""
+    write_json(out, results)
+    write_text(os.path.splitext(str(out))[0] + ".md", markdown(results, command))
+    if rrd and shown is not None:
+        write_recording(rrd, shown, load(results["robot"]).task.layout)

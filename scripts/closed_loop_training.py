@@ -1,0 +1,48 @@
+"""Plain cloning against on-policy training (issue 12), headless: alternating runs out of N.
+
+    python scripts/closed_loop_training.py --data-seeds 0 11 23 1 2 --esn-seeds 0 1 --workers 1
+
+Writes results/closed_loop_training.{json,md} and recordings/closed_loop_training.rrd (a run
+that fails under plain cloning beside the same seeds trained on policy); see
+`robotmaze.experiments.closed_loop_training`.
+"""
+
+import argparse
+import shlex
+import sys
+
+from robotmaze.experiments import closed_loop_training as experiment
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data-seeds", type=int, nargs="+", default=[0, 11, 23, 1, 2])
+    parser.add_argument("--esn-seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--steps", type=int, default=experiment.STEPS)
+    parser.add_argument("--long-steps", type=int, default=experiment.LONG_STEPS)
+    parser.add_argument("--robot", help="a shipped robot's name or a robot file")
+    parser.add_argument("--perturb", help='perturbations, e.g. "sensor_noise=0.02"')
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--scheduler", help='a Dask scheduler address, or "local"')
+    parser.add_argument("--out", default="results/closed_loop_training.json")
+    parser.add_argument("--rrd", default="recordings/closed_loop_training.rrd")
+    args = parser.parse_args(argv)
+    results, shown = experiment.run(
+        args.data_seeds,
+        args.esn_seeds,
+        steps=args.steps,
+        long_steps=args.long_steps,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        robot=args.robot,
+        perturb=args.perturb,
+    )
+    command = shlex.join(["python", "scripts/closed_loop_training.py", *argv])
+    experiment.write_outputs(results, shown, args.out, args.rrd, command)
+    print(experiment.markdown(results, command).split("\n\n| data seed")[0])
+    print(f"{args.out}  {args.rrd if shown else '(no failing plain run to show)'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
