@@ -27,6 +27,11 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--out", default="results/closed_loop_training.json")
     parser.add_argument("--rrd", default="recordings/closed_loop_training.rrd")
     args = parser.parse_args(argv)
+    command = shlex.join(["python", "scripts/closed_loop_training.py", *argv])
+
+    def write(results: dict, shown: dict | None) -> None:
+        experiment.write_outputs(results, shown, args.out, args.rrd, command)
+
     results, shown = experiment.run(
         args.data_seeds,
         args.esn_seeds,
@@ -36,8 +41,8 @@ def main(argv: list[str]) -> int:
         scheduler=args.scheduler,
         robot=args.robot,
         perturb=args.perturb,
+        on_partial=write,  # Outputs after every pair, so a run stopped early keeps its pairs.
     )
-    command = shlex.join(["python", "scripts/closed_loop_training.py", *argv])
     experiment.write_outputs(results, shown, args.out, args.rrd, command)
     print(experiment.markdown(results, command).split("\n\n| data seed")[0])
     print(f"{args.out}  {args.rrd if shown else '(no failing plain run to show)'}")

@@ -20,7 +20,7 @@ from __future__ import annotations
 import functools
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -140,44 +140,53 @@ def run(
     scheduler: str | None = None,
     robot: str | None = None,
     perturb: str | None = None,
+    on_partial: Callable[[dict[str, Any], dict[str, Any] | None], None] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """The comparison (one job per data seed); returns the results and the pair shown."""
+    """The comparison, one job per (data seed, ESN seed) pair (each records its dataset:
+    finer jobs share the machine better); returns the results and the pair shown.
+
+    `on_partial(results, shown)`, if given, sees the results of the pairs done so far after
+    each, so a long run can be written as it goes (and stopped early).
+    """
     began = time.perf_counter()
+    pairs = [(d, e) for d in data_seeds for e in esn_seeds]
     job_list = [
         functools.partial(
-            data_seed_job,
-            seed,
-            list(esn_seeds),
-            steps=steps,
-            long_steps=long_steps,
-            robot=robot,
-            perturb=perturb,
+            data_seed_job, d, [e], steps=steps, long_steps=long_steps, robot=robot, perturb=perturb
         )
-        for seed in data_seeds
+        for d, e in pairs
     ]
+
+    def collected(done: Sequence[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any] | None]:
+        rows = [row for d in done for row in d["rows"]]
+        shown = next(
+            ({"data_seed": d["data_seed"], **d["shown"]} for d in done if d["shown"]), None
+        )
+        results = {
+            "data_seeds": list(data_seeds),
+            "esn_seeds": list(esn_seeds),
+            "pairs_done": [[r["data_seed"], r["esn_seed"]] for r in rows[::2]],
+            "robot": robot,
+            "perturb": perturb,
+            **summarize(rows, steps, long_steps),
+            "runs": rows,
+            "timings": {
+                "total_seconds": time.perf_counter() - began,
+                "data_seconds": float(np.mean([d["data_seconds"] for d in done])),
+            },
+        }
+        return results, shown
+
     done = jobs.run_jobs(
         job_list,
         workers=workers,
         scheduler=scheduler,
-        labels=[f"data seed {s}" for s in data_seeds],
-        description="data seeds",
-        unit="seed",
+        labels=[f"data seed {d} / ESN seed {e}" for d, e in pairs],
+        description="pairs",
+        unit="pair",
+        on_result=(lambda done: on_partial(*collected(done))) if on_partial else None,
     )
-    rows = [row for d in done for row in d["rows"]]
-    shown = next(({"data_seed": d["data_seed"], **d["shown"]} for d in done if d["shown"]), None)
-    results = {
-        "data_seeds": list(data_seeds),
-        "esn_seeds": list(esn_seeds),
-        "robot": robot,
-        "perturb": perturb,
-        **summarize(rows, steps, long_steps),
-        "runs": rows,
-        "timings": {
-            "total_seconds": time.perf_counter() - began,
-            "data_seconds": float(np.mean([d["data_seconds"] for d in done])),
-        },
-    }
-    return results, shown
+    return collected(done)
 
 
 def markdown(results: dict[str, Any], command: str = "") -> str:
