@@ -173,7 +173,7 @@ def collect(
     return Rollout(features[:kept], labels[:kept], failure)
 
 
-def _failure(task: Any, seen: int, decisions: list[str], last_pass: int, t: int) -> tuple:
+def _failure(task: Any, seen: int, decisions: list[str], last_pass: int, t: int) -> tuple[str, int]:
     """(failure kind or "", step of the last stem pass) after step t, from the task's new
     events (`rollout.first_failure`'s kinds, detected as they happen)."""
     kind = "collision" if task.collided else ""
