@@ -1,14 +1,17 @@
 """On-policy training (issue 12) at a small size: it lengthens a weak ESN's closed loop."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 
+from robotmaze import cli
 from robotmaze.errors import UsageError
 from robotmaze.experiments.closed_loop import drive
 from robotmaze.learning import dataset, on_policy, training
 from robotmaze.reservoir.config import PRESETS, load_config
+from robotmaze.reservoir.network import Esn
 
 # A deliberately weak ESN: 500 units on 7000 tutor steps (uncued_dagger's leak and target).
 WEAK = dataclasses.replace(
@@ -90,3 +93,20 @@ def test_bad_training_keys_are_refused():
         dataclasses.replace(WEAK, training="reinforce")
     with pytest.raises(UsageError, match="dagger_steps"):
         dataclasses.replace(WEAK, dagger_steps=0)
+
+
+def test_train_command_takes_the_method(data, tmp_path):
+    """`robotmaze train --method dagger --dagger-rounds --dagger-steps` (in process)."""
+    data_path, config_path, out = tmp_path / "d.npz", tmp_path / "c.toml", tmp_path / "m.npz"
+    data.save(data_path)
+    config_path.write_text('preset = "uncued_physics"\nunits = 100\ntrain_steps = 7000\n')
+    argv = ["train", "--data", str(data_path), "--config", str(config_path), "--out", str(out)]
+    method = ["--method", "dagger", "--dagger-rounds", "1", "--dagger-steps", "300"]
+    assert cli.main([*argv, *method]) == 0
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert report["config"]["training"] == "dagger" and report["config"]["dagger_rounds"] == 1
+    assert [r["steps"] for r in report["on_policy"]["rounds"]] == [300]
+    assert Esn.load(out).metadata["extra"]["on_policy"]["rounds"][0]["steps"] == 300
+    assert cli.main(argv) == 0  # The config's method: plain.
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert "training" not in report["config"] and "on_policy" not in report
