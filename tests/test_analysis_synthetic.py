@@ -1,17 +1,16 @@
 """Tests of the analysis' pieces on synthetic inputs: labels, PCA and classifier checks,
-time-resolved decoding, and the figures' colours. Fast (no simulation)."""
+time-resolved decoding, and the loops' colours. Fast (no simulation)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from robotmaze.analysis import figures
 from robotmaze.analysis.decoding import CLASSIFIERS, decode, decode_sources, time_resolved
 from robotmaze.analysis.labels import DECISIONS, StepLabels, signed, stem_samples
 from robotmaze.analysis.pca import pca
 from robotmaze.errors import UsageError
-from robotmaze.recording import rollout_log
+from robotmaze.palette import LOOP_COLORS
 from robotmaze.world.trajectory import Event, decision_labels
 
 SYNTHETIC_LOOP_STEPS = 100
@@ -133,7 +132,5 @@ def test_decode_sources_gathers_every_classifier_and_source():
     assert without_states["decodable_after_steps"] is None
 
 
-def test_figures_use_the_recordings_colours():
-    assert figures.LOOP_COLORS == rollout_log.LOOP_COLORS
-    assert figures.MAP_MARGIN_M == rollout_log.MAP_MARGIN_M
-    assert set(figures.LOOP_COLORS) == set(DECISIONS)
+def test_every_decision_has_a_loop_colour():
+    assert set(LOOP_COLORS) == set(DECISIONS)

@@ -21,7 +21,7 @@ from robotmaze.control.esn_policy import EsnPolicy
 from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.reservoir import targets
 from robotmaze.reservoir.network import Esn
-from robotmaze.world.geometry import ray_segment_distances, wrap_angle
+from robotmaze.world.geometry import ray_segment_distances, wrap_angle, wrap_angle_float
 from robotmaze.world.itinerary import NUM_CUES
 from robotmaze.world.task import CONTROL_TIMESTEP_S
 
@@ -108,7 +108,7 @@ def test_python_float_drive_is_numpys():
     values = [*rng.uniform(-40, 40, (2000, 2)), (np.pi, -np.pi), (0.0, -0.0), (1e3, -1e3)]
     for command, heading in values:
         command, heading = float(command), float(heading)
-        assert drive.wrapped(command - heading) == float(wrap_angle(command - heading))
+        assert wrap_angle_float(command - heading) == float(wrap_angle(command - heading))
         fast = drive.wheel_speeds(command, heading, robot, CONTROL_TIMESTEP_S)
         slow = reference_wheel_speeds(command, heading, robot, CONTROL_TIMESTEP_S)
         assert np.array_equal(fast, slow)

@@ -22,6 +22,7 @@ from robotmaze.analysis.decoding import CLASSIFIERS, TimeResolved
 from robotmaze.analysis.labels import DECISIONS, StepLabels, signed
 from robotmaze.analysis.pca import PROJECTION_DIMS
 from robotmaze.files import atomic_path
+from robotmaze.palette import LOOP_COLORS, MAP_MARGIN_M
 from robotmaze.world.maze import MazeLayout
 from robotmaze.world.trajectory import Trajectory
 
@@ -33,9 +34,7 @@ FIGURES = {
 FIGURE_DPI = 110
 # The recordings' colours and map margin (`recording.rollout_log`, a higher layer that this
 # one may not import; tests/test_analysis_figures.py keeps them equal).
-LOOP_COLORS = {"L": (30, 110, 255), "R": (255, 140, 0)}  # L = top loop, R = bottom loop
 UNLABELLED_COLOR = (150, 150, 150)  # Steps whose next decision is unknown.
-MAP_MARGIN_M = 0.2
 
 
 def write_figures(

@@ -10,10 +10,9 @@ same path.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from robotmaze.world.geometry import wrap_angle_float
 from robotmaze.world.robot import RobotParams
 
 # The paper's constant speed: 2 units per step, 1 unit = 1 cm.
@@ -46,7 +45,7 @@ def wheel_speeds(
     Computed in Python floats, operation for operation what the NumPy version did (the
     controllers call this every step, and NumPy's cost per call on two numbers was most of it).
     """
-    turn_rate = gain * wrapped(heading_command - heading) / control_timestep
+    turn_rate = gain * wrap_angle_float(heading_command - heading) / control_timestep
     forward = speed / control_timestep
     half_track = 0.5 * robot.track_width
     radius = robot.wheel_radius
@@ -54,12 +53,6 @@ def wheel_speeds(
     left = _clip((forward - turn_rate * half_track) / radius, left_min, left_max)
     right = _clip((forward + turn_rate * half_track) / radius, right_min, right_max)
     return np.array([left, right])
-
-
-def wrapped(angle: float) -> float:
-    """`geometry.wrap_angle` of one float in Python floats: the same IEEE operations (Python's
-    float % is NumPy's remainder, sign rule included), a tenth of NumPy's per-call cost."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def _clip(value: float, low: float, high: float) -> float:

@@ -19,6 +19,7 @@ from dm_control.rl import control
 
 from robotmaze.control import drive
 from robotmaze.reservoir.network import Esn
+from robotmaze.world.geometry import wrap_angle_float
 from robotmaze.world.robot import RobotParams
 from robotmaze.world.task import load
 
@@ -57,7 +58,7 @@ class EsnPolicy:
         if self.esn.config.target == "heading":
             self.heading_command = heading
         else:
-            self.heading_command += drive.wrapped(heading - self.heading_command)
+            self.heading_command += wrap_angle_float(heading - self.heading_command)
         return drive.wheel_speeds(
             self.heading_command, float(observation["pose"][2]), self.robot, self.control_timestep
         )

@@ -45,6 +45,7 @@ from robotmaze.errors import UsageError
 from robotmaze.learning.dataset import LOOP_LETTERS, Dataset
 from robotmaze.reservoir import readout, targets
 from robotmaze.reservoir.network import Esn
+from robotmaze.world.geometry import wrap_angle_float
 from robotmaze.world.task import load
 from robotmaze.world.variations import Perturbations
 
@@ -157,7 +158,7 @@ def collect(
         policy(obs)  # The ESN's step; its wheel speeds are replaced by the noisy ones below.
         features[t, :n_inputs] = obs["ranges"][:n_inputs]
         features[t, n_inputs:] = esn.reservoir.state["out"]
-        labels[t] = yaw + drive.wrapped(previous - yaw) + tutor_delta(obs["tutor_ranges"])
+        labels[t] = yaw + wrap_angle_float(previous - yaw) + tutor_delta(obs["tutor_ranges"])
         heading = policy.heading_command + WHEEL_NOISE_RAD * rng.standard_normal()
         try:
             timestep = env.step(drive.wheel_speeds(heading, yaw, robot, dt))

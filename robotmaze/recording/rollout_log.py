@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
+from robotmaze.palette import LOOP_COLORS
 from robotmaze.recording import scene3d
 from robotmaze.recording.rollout_views import (
     SCENE,
@@ -91,7 +92,6 @@ DEFAULT_ZONE_COLOR = (150, 150, 150, 50)
 CUE_BAND_ALPHA = 200  # of the cue band's outline while a cue is on
 CUE_BAND_LINE_RADIUS_M = 0.03
 SERIES_STYLES = {"requested": {"colors": (200, 200, 200), "widths": 3.0}}  # by series name
-LOOP_COLORS = {"L": (30, 110, 255), "R": (255, 140, 0)}  # L = top loop, R = bottom loop
 STEM_PASS_COLOR = (120, 120, 120)
 COLLISION_COLOR = (220, 0, 0)
 SENSOR_COLORS = [

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
+from robotmaze.palette import MAP_MARGIN_M
 from robotmaze.recording import scene3d
 
 TIMELINE = "step"
 SCENE = "scene"  # entity path (below the prefix) of the 3D scene
-MAP_MARGIN_M = 0.2
 
 
 def entity_path(prefix: str, path: str) -> str:

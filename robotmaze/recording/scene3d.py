@@ -39,6 +39,7 @@ from robotmaze.control.body_poses import (
     rangefinder_sites,
     run,
 )
+from robotmaze.palette import LOOP_COLORS
 from robotmaze.world.maze import TUTOR_WALLS, MazeLayout
 from robotmaze.world.trajectory import Trajectory
 
@@ -74,7 +75,6 @@ CUE_OUTLINE_COLOR = (200, 170, 0)
 CUE_LINE_RADIUS_M = 0.01
 CUE_ALPHA = 140
 TUTOR_WALL_COLOR = (200, 0, 200, 110)
-LOOP_COLORS = {"L": (30, 110, 255), "R": (255, 140, 0)}  # as on the 2D map
 EYE_HEIGHT_M = 4.5  # default camera: above the maze's south side, looking at its centre
 EYE_BACK_M = 2.5
 

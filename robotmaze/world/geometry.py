@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -9,6 +11,13 @@ import numpy as np
 def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
     """Wraps an angle [rad] to [-pi, pi)."""
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def wrap_angle_float(angle: float) -> float:
+    """`wrap_angle` of one Python float, in Python floats: the same IEEE operations (Python's
+    float % is NumPy's remainder, sign rule included) at a tenth of NumPy's per-call cost, for
+    the per-step paths (the task's heading, the drive, the ESN policy)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def rotation_matrix(quat: np.ndarray) -> np.ndarray:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import math
 import os
 
 import mujoco
@@ -34,7 +33,7 @@ from dm_env import specs
 
 from robotmaze.errors import UsageError, first_line
 from robotmaze.world import variations
-from robotmaze.world.geometry import ray_segment_distances
+from robotmaze.world.geometry import ray_segment_distances, wrap_angle_float
 from robotmaze.world.itinerary import NUM_CUES, Itinerary
 from robotmaze.world.maze import WALL_GROUP, MazeLayout
 from robotmaze.world.robot import (
@@ -307,7 +306,7 @@ class EightMaze(base.Task):
     def after_step(self, physics: Physics) -> None:
         self.step_count += 1
         yaw = physics.yaw()
-        self._heading += _wrapped(yaw - self._yaw)
+        self._heading += wrap_angle_float(yaw - self._yaw)
         self._yaw = yaw
         self.collided = physics.touching_wall()
         x, y = physics.position()
@@ -352,12 +351,6 @@ class EightMaze(base.Task):
     def events(self) -> list[Event]:
         """Stem passes and decisions so far this episode."""
         return self.itinerary.events
-
-
-def _wrapped(angle: float) -> float:
-    """`geometry.wrap_angle` of one float in Python floats: the same IEEE operations (Python's
-    float % is NumPy's remainder, sign rule included), a tenth of NumPy's per-call cost."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def _checked_start(
