@@ -1,7 +1,8 @@
 """Time the hot loops against their floors, each ratio measured in the same run, on this machine.
 
     python scripts/benchmark.py [--steps 2000] [--passes 3] [--fit-steps 45000]
-                                [--dtype float64] [--also-float32] [--out results/benchmark.json]
+                                [--recording-steps 10000] [--dtype float64] [--also-float32]
+                                [--out results/benchmark.json]
 
 Rows (microseconds per control step unless said otherwise; target = the issue's ratio):
   physics      `env.step` vs its 10 raw `mujoco.mj_step` substeps              (<= 1.2x)
@@ -11,8 +12,9 @@ Rows (microseconds per control step unless said otherwise; target = the issue's 
                ridge sums F^T F, F^T y and one symmetric solve [CPU s: a long
                run's wall time on a shared machine is mostly the others'; wall
                times are kept too]                                             (<= 1.1x)
-  recording    writing a tutor rollout's .rrd, as a fraction of the rollout
-               (`robotmaze.recording.cost`: 2D, and 3D scene with its recorder)  (<= 5%)
+  recording    writing a `--recording-steps` tutor rollout's .rrd, as a fraction of the
+               rollout (`robotmaze.recording.cost`: 2D, and 3D scene with its
+               recorder; `robotmaze rollout`'s default length)                  (<= 5%)
 
 Floors are measured on the very states ours runs on: before each control step the MuJoCo data
 is copied to a twin, which takes the raw substeps with the same controls, and the bare
@@ -211,6 +213,9 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--passes", type=int, default=3)
     parser.add_argument("--fit-steps", type=int, default=45_000)
+    parser.add_argument("--recording-steps", type=int, default=10_000,
+                        help="length of the recorded rollout: `robotmaze rollout`'s default, "
+                        "since a file's fixed cost (the static scene) is paid once per file")
     parser.add_argument("--fit-repeats", type=int, default=1)
     parser.add_argument("--dtype", choices=sorted(DTYPES), default="float64")
     parser.add_argument("--also-float32", action="store_true",
@@ -225,7 +230,7 @@ def main() -> int:
         single = closed_loop_rows(args.steps, args.passes, "float32")
         single["fit"] = fit_row(args.fit_steps, args.fit_repeats, "float32")
         rows.update({f"{name}_float32": row for name, row in single.items()})
-    rows["recording"] = recording_row(args.steps)
+    rows["recording"] = recording_row(args.recording_steps)
     for name, row in rows.items():
         row["target"] = TARGETS.get(name.removesuffix("_float32"))
         ours = row.get("ours_us", row.get("ours_s", row.get("write_3d_us")))
@@ -234,8 +239,14 @@ def main() -> int:
         target = f"target <= {row['target']}" if row["target"] else ""
         print(f"{name:20s} {ours:10.2f} {unit} vs {ref:10.2f} {unit}  "
               f"({row['ratio']:.3f}x) {target}")  # fmt: skip
-    rows["setup"] = {"steps": args.steps, "passes": args.passes, "dtype": args.dtype,
-                     "preset": PRESET, "fit_steps": args.fit_steps}  # fmt: skip
+    rows["setup"] = {
+        "steps": args.steps,
+        "passes": args.passes,
+        "dtype": args.dtype,
+        "preset": PRESET,
+        "fit_steps": args.fit_steps,
+        "recording_steps": args.recording_steps,
+    }
     write_json(args.out, rows)
     print(json.dumps({"written": str(args.out)}))
     return 0
