@@ -213,9 +213,13 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--passes", type=int, default=3)
     parser.add_argument("--fit-steps", type=int, default=45_000)
-    parser.add_argument("--recording-steps", type=int, default=10_000,
-                        help="length of the recorded rollout: `robotmaze rollout`'s default, "
-                        "since a file's fixed cost (the static scene) is paid once per file")
+    parser.add_argument(
+        "--recording-steps",
+        type=int,
+        default=10_000,
+        help="length of the recorded rollout: `robotmaze rollout`'s default, "
+        "since a file's fixed cost (the static scene) is paid once per file",
+    )
     parser.add_argument("--fit-repeats", type=int, default=1)
     parser.add_argument("--dtype", choices=sorted(DTYPES), default="float64")
     parser.add_argument("--also-float32", action="store_true",
