@@ -31,6 +31,7 @@ from robotmaze.files import atomic_path, load_npz_arrays, npz_headers
 from robotmaze.world.itinerary import NUM_CUES, parse_sequence
 from robotmaze.world.robot import NUM_RANGEFINDERS
 from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S, load
+from robotmaze.world.trajectory import decision_labels
 
 DEFAULT_HEADING_NOISE_RAD = 0.1
 DEFAULT_STEPS = 50_000
@@ -184,6 +185,14 @@ def _check_values(path: Path, contents: dict[str, np.ndarray]) -> None:
             raise UsageError(f"dataset {path}: '{name}' are not increasing steps in [0, {steps})")
 
 
+def _codes(letters: np.ndarray) -> np.ndarray:
+    """Loop letters ("", "L", "R") as their stored `LOOP_CODES`."""
+    codes = np.zeros(letters.shape, np.uint8)
+    for letter, code in LOOP_CODES.items():
+        codes[letters == letter] = code
+    return codes
+
+
 def file_sha256(path: str | os.PathLike) -> str:
     """Hex sha256 of a file's bytes."""
     digest = hashlib.sha256()
@@ -227,13 +236,7 @@ def generate(
             "written; use milder perturbations"
         )
     decisions = [e for e in log.events if e.kind == "decision"]
-    loop = np.zeros(steps, np.uint8)
-    next_decision = np.zeros(steps, np.uint8)
-    previous = 0
-    for event in decisions:
-        next_decision[previous : event.step] = LOOP_CODES[event.label]
-        loop[event.step :] = LOOP_CODES[event.label]
-        previous = event.step
+    labels = decision_labels(decisions, steps)
     params = env.task.robot
     dataset = Dataset(
         ranges=log.ranges,
@@ -241,8 +244,8 @@ def generate(
         target=log.heading_command,
         wheel_commands=log.wheel_commands,
         pose=log.pose,
-        loop=loop,
-        next_decision=next_decision,
+        loop=_codes(labels.loop),
+        next_decision=_codes(labels.next_decision),
         stem_passes=np.array([e.step for e in log.events if e.kind == "stem_pass"], np.int64),
         decision_steps=np.array([e.step for e in decisions], np.int64),
         metadata={
