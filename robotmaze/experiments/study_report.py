@@ -41,12 +41,18 @@ def rows(report: dict[str, Any]) -> list[dict[str, str]]:
     ]
 
 
+def _fit(ol: dict[str, Any], runs: int) -> str:
+    """'NRMSE m (var v), R2 m (var v), N run(s)' of an open-loop summary."""
+    return (
+        f"NRMSE {ol['nrmse']['mean']:.4f} (var {ol['nrmse']['var']:.1e}), R2 "
+        f"{ol['r2']['mean']:.4f} (var {ol['r2']['var']:.1e}), {runs} run(s)"
+    )
+
+
 def _open_loop_uncued(e1: dict[str, Any]) -> tuple[str, str]:
     ol = e1["open_loop"]
     return (
-        f"NRMSE {ol['nrmse']['mean']:.4f} (var {ol['nrmse']['var']:.1e}), R2 "
-        f"{ol['r2']['mean']:.4f} (var {ol['r2']['var']:.1e}), {e1['closed_loop']['runs']} "
-        f"run(s); NRMSE/std {ol['nrmse_std']['mean']:.4f}",
+        f"{_fit(ol, e1['closed_loop']['runs'])}; NRMSE/std {ol['nrmse_std']['mean']:.4f}",
         "NRMSE is RMSE / (max - min) as in the reference code. Another ESN: "
         "`uncued_physics` (the authors' code values, 1400 units, 45,000 training steps). "
         "The paper's table fits worse on physics data and does not close the loop "
@@ -57,9 +63,7 @@ def _open_loop_uncued(e1: dict[str, Any]) -> tuple[str, str]:
 def _open_loop_cued(e2: dict[str, Any]) -> tuple[str, str]:
     ol = e2["open_loop"]
     return (
-        f"NRMSE {ol['nrmse']['mean']:.4f} (var {ol['nrmse']['var']:.1e}), R2 "
-        f"{ol['r2']['mean']:.4f} (var {ol['r2']['var']:.1e}), {len(e2['seeds'])} run(s); "
-        f"heading RMSE {ol['heading_rmse_rad']['mean']:.3f} rad",
+        f"{_fit(ol, len(e2['seeds']))}; heading RMSE {ol['heading_rmse_rad']['mean']:.3f} rad",
         f"Measured on {ol['measured_on']}, not on the unwrapped heading: the cued "
         "training sequence has repeats, and each repeated loop winds the unwrapped "
         "heading by 2 pi, which no input reveals. `cued_physics` therefore outputs "

@@ -25,6 +25,13 @@ def view_path(prefix: str, path: str) -> str:
     return "/" + entity_path(prefix, path)
 
 
+def series_view(prefix: str, name: str, *paths: str) -> rrb.TimeSeriesView:
+    """A time-series view of the rollout under `prefix` showing the entities `paths`."""
+    return rrb.TimeSeriesView(
+        name=name, origin=view_path(prefix, ""), contents=[view_path(prefix, p) for p in paths]
+    )
+
+
 def rollout_view(
     prefix: str = "",
     *,
@@ -40,20 +47,8 @@ def rollout_view(
         rrb.TimeSeriesView(
             name="wheel commands [rad/s]", origin=view_path(prefix, "commands/wheels")
         ),
-        rrb.TimeSeriesView(
-            name="heading [rad]",
-            origin=view_path(prefix, ""),
-            contents=[view_path(prefix, "commands/heading"), view_path(prefix, "pose/heading")],
-        ),
-        rrb.TimeSeriesView(
-            name="cues, events, series",
-            origin=view_path(prefix, ""),
-            contents=[
-                view_path(prefix, "cues"),
-                view_path(prefix, "series/**"),
-                view_path(prefix, "events/**"),
-            ],
-        ),
+        series_view(prefix, "heading [rad]", "commands/heading", "pose/heading"),
+        series_view(prefix, "cues, events, series", "cues", "series/**", "events/**"),
     )
     texts = rrb.Horizontal(
         rrb.TextDocumentView(name="description", origin=view_path(prefix, "description")),
@@ -115,19 +110,13 @@ def sequence_view(
     requested letter against the decisions taken (+1 L, -1 R) with the cues."""
     return rrb.Vertical(
         maps(prefix, maze_size=maze_size, name=f"maze: {name or prefix}", scene=scene),
-        rrb.TimeSeriesView(
-            name="x and y [m]",
-            origin=view_path(prefix, ""),
-            contents=[view_path(prefix, "pose/x"), view_path(prefix, "pose/y")],
-        ),
-        rrb.TimeSeriesView(
-            name="requested (+1 L, -1 R), decisions, cues",
-            origin=view_path(prefix, ""),
-            contents=[
-                view_path(prefix, "series/requested"),
-                view_path(prefix, "events/decisions"),
-                view_path(prefix, "cues"),
-            ],
+        series_view(prefix, "x and y [m]", "pose/x", "pose/y"),
+        series_view(
+            prefix,
+            "requested (+1 L, -1 R), decisions, cues",
+            "series/requested",
+            "events/decisions",
+            "cues",
         ),
         row_shares=[3, 1, 1],
         name=name or prefix or "rollout",
