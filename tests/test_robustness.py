@@ -21,7 +21,6 @@ from rerun.chunk import RrdReader
 from robotmaze.experiments import robustness, robustness_report, runs
 from robotmaze.experiments.robustness import Condition, ConditionResult, CuedResult
 from robotmaze.reservoir.config import load_config
-from robotmaze.reservoir.network import Esn
 from robotmaze.world import robot
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -140,7 +139,7 @@ def reference_run(tmp_path_factory):
     )
     reference = {"uncued": uncued, "cued": cued}
     models = {
-        kind: [robustness.train_reference(reference[kind], config, 0, str(folder / f"{kind}.npz"))]
+        kind: [robustness.train_reference(reference[kind], config, 0)]
         for kind, config in (("uncued", setup.config), ("cued", setup.cued_config))
     }
     result = robustness.run_condition(Condition(name="reference"), setup, models, reference)
@@ -160,7 +159,8 @@ def test_on_the_reference_body_transfer_and_retrain_are_the_same_esn(reference_r
     transfer, retrain = result.summaries["transfer"][0], result.summaries["retrain"][0]
     for key in ("decisions", "collisions", "first_failure_step", "off_course"):
         assert transfer[key] == retrain[key], key
-    saved = Esn.load(models["uncued"][0].path).metadata["extra"]["open_loop"]["nrmse"]
+    saved_model = runs.load_model_bytes(models["uncued"][0].model)
+    saved = saved_model.metadata["extra"]["open_loop"]["nrmse"]
     assert result.nrmse_retrained == [saved]
     found = result.to_dict()
     assert found["transfer_alternating_runs"] == found["retrain_alternating_runs"]
