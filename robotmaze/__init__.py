@@ -42,6 +42,7 @@ _EXPORTS = {
     "run": "robotmaze.control.body_poses",
     "summarize": "robotmaze.control.rollout",
     "write_json": "robotmaze.files",
+    "write_recording": "robotmaze.recording.rollout_log",
 }
 
 if TYPE_CHECKING:  # What the names are, for type checkers and readers.
@@ -51,6 +52,7 @@ if TYPE_CHECKING:  # What the names are, for type checkers and readers.
     from robotmaze.control.tutor import BraitenbergTutor
     from robotmaze.errors import UsageError
     from robotmaze.files import write_json
+    from robotmaze.recording.rollout_log import write_recording
     from robotmaze.world.task import load
     from robotmaze.world.trajectory import Trajectory
 
@@ -81,24 +83,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted({*globals(), *__all__})
-
-
-def write_recording(
-    path: str | os.PathLike,
-    env: Any,
-    trajectory: Trajectory,
-    *,
-    name: str = "rollout",
-    description: str = "",
-) -> None:
-    """Writes a rollout of `env` to the Rerun file `path` (atomically), with its layout,
-    and the 3D scene when the rollout recorded its bodies' poses (`robotmaze.run`)."""
-    rollout_log = importlib.import_module("robotmaze.recording.rollout_log")  # Rerun: lazily.
-    rollout_log.write_rollout(
-        path,
-        env.task.layout,
-        trajectory,
-        recording_name=name,
-        description=description,
-        model=env.physics.model.ptr,
-    )

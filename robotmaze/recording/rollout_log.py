@@ -30,6 +30,7 @@ import os
 import mujoco
 import numpy as np
 import rerun as rr
+from dm_control.rl import control
 
 from robotmaze.palette import LOOP_COLORS
 from robotmaze.recording import scene3d
@@ -394,3 +395,24 @@ def write_rollout(
         live=live,
     ) as rec:
         log_rollout(rec, layout, trajectory, prefix=prefix, description=description, scene=scene)
+
+
+def write_recording(
+    path: str | os.PathLike,
+    env: control.Environment,
+    trajectory: Trajectory,
+    *,
+    name: str = "rollout",
+    description: str = "",
+) -> None:
+    """`write_rollout` of a rollout of `env` (the public API's `robotmaze.write_recording`):
+    its maze, and the 3D scene of its compiled model when the rollout recorded its bodies'
+    poses (`robotmaze.run` does)."""
+    write_rollout(
+        path,
+        env.task.layout,
+        trajectory,
+        recording_name=name,
+        description=description,
+        model=env.physics.model.ptr,
+    )
