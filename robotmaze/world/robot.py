@@ -209,7 +209,14 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
     path = resolve(robot)
     model = _compile(path, parse(path))
     _check_finite(path, model)
+    chassis = _check_chassis(path, model)
+    wheels = [_check_wheel(path, model, chassis, name) for name in WHEEL_ACTUATORS]
+    rangefinders, angles, heights = _check_rangefinders(path, model, chassis)
+    return _read_params(path, model, chassis, wheels, rangefinders, angles, heights)
 
+
+def _check_chassis(path: Path, model: mujoco.MjModel) -> int:
+    """The chassis body's id, after checking there is no free joint and one top-level body."""
     free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
     if free:
         joint = _name(model, mujoco.mjtObj.mjOBJ_JOINT, free[0])
@@ -219,52 +226,65 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
     root_names = [_name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in roots]
     if root_names != [CHASSIS]:
         raise _fail(path, f"needs exactly one top-level body named '{CHASSIS}', found {root_names}")
-    chassis = roots[0]
+    return roots[0]
 
-    radii, wheel_pos = [], []
-    for actuator_name in WHEEL_ACTUATORS:
-        actuator = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name)
-        if actuator < 0:
-            raise _fail(path, f"has no actuator named '{actuator_name}'")
-        is_velocity = (
-            model.actuator_gaintype[actuator] == mujoco.mjtGain.mjGAIN_FIXED
-            and model.actuator_biastype[actuator] == mujoco.mjtBias.mjBIAS_AFFINE
-            and model.actuator_biasprm[actuator, 1] == 0
-            and model.actuator_biasprm[actuator, 2] < 0
+
+def _check_wheel_actuator(path: Path, model: mujoco.MjModel, actuator_name: str) -> int:
+    """The hinge joint a wheel actuator drives, after checking it is a limited <velocity>."""
+    actuator = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name)
+    if actuator < 0:
+        raise _fail(path, f"has no actuator named '{actuator_name}'")
+    is_velocity = (
+        model.actuator_gaintype[actuator] == mujoco.mjtGain.mjGAIN_FIXED
+        and model.actuator_biastype[actuator] == mujoco.mjtBias.mjBIAS_AFFINE
+        and model.actuator_biasprm[actuator, 1] == 0
+        and model.actuator_biasprm[actuator, 2] < 0
+    )
+    if not is_velocity:
+        raise _fail(path, f"actuator '{actuator_name}' is not a <velocity> actuator")
+    joint = model.actuator_trnid[actuator, 0]
+    if (
+        model.actuator_trntype[actuator] != mujoco.mjtTrn.mjTRN_JOINT
+        or model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_HINGE
+    ):
+        raise _fail(path, f"actuator '{actuator_name}' must drive a hinge joint")
+    if not model.actuator_ctrllimited[actuator]:
+        raise _fail(path, f"actuator '{actuator_name}' needs a ctrlrange [rad/s]")
+    return joint
+
+
+def _check_wheel(
+    path: Path, model: mujoco.MjModel, chassis: int, actuator_name: str
+) -> tuple[float, np.ndarray]:
+    """One wheel's radius [m] and position on the chassis, after checking its body and axis."""
+    joint = _check_wheel_actuator(path, model, actuator_name)
+    wheel = model.jnt_bodyid[joint]
+    if model.body_parentid[wheel] != chassis:
+        raise _fail(path, f"wheel of '{actuator_name}' must be a child body of '{CHASSIS}'")
+    axis = rotation_matrix(model.body_quat[wheel]) @ model.jnt_axis[joint]
+    if axis[1] < _MIN_AXIS_ALIGNMENT:
+        raise _fail(
+            path,
+            f"joint of '{actuator_name}' must turn about the chassis +y axis "
+            "(so that a positive speed rolls the robot forward)",
         )
-        if not is_velocity:
-            raise _fail(path, f"actuator '{actuator_name}' is not a <velocity> actuator")
-        joint = model.actuator_trnid[actuator, 0]
-        if (
-            model.actuator_trntype[actuator] != mujoco.mjtTrn.mjTRN_JOINT
-            or model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_HINGE
-        ):
-            raise _fail(path, f"actuator '{actuator_name}' must drive a hinge joint")
-        if not model.actuator_ctrllimited[actuator]:
-            raise _fail(path, f"actuator '{actuator_name}' needs a ctrlrange [rad/s]")
-        wheel = model.jnt_bodyid[joint]
-        if model.body_parentid[wheel] != chassis:
-            raise _fail(path, f"wheel of '{actuator_name}' must be a child body of '{CHASSIS}'")
-        axis = rotation_matrix(model.body_quat[wheel]) @ model.jnt_axis[joint]
-        if axis[1] < _MIN_AXIS_ALIGNMENT:
-            raise _fail(
-                path,
-                f"joint of '{actuator_name}' must turn about the chassis +y axis "
-                "(so that a positive speed rolls the robot forward)",
-            )
-        geoms = [
-            g
-            for g in range(
-                model.body_geomadr[wheel], model.body_geomadr[wheel] + model.body_geomnum[wheel]
-            )
-            if int(model.geom_type[g]) in _WHEEL_GEOM_TYPES
-            and model.geom_contype[g] | model.geom_conaffinity[g]
-        ]
-        if not geoms:
-            raise _fail(path, f"wheel of '{actuator_name}' has no colliding cylinder or sphere")
-        radii.append(float(model.geom_size[geoms[0], 0]))
-        wheel_pos.append(model.body_pos[wheel].copy())
+    geoms = [
+        g
+        for g in range(
+            model.body_geomadr[wheel], model.body_geomadr[wheel] + model.body_geomnum[wheel]
+        )
+        if int(model.geom_type[g]) in _WHEEL_GEOM_TYPES
+        and model.geom_contype[g] | model.geom_conaffinity[g]
+    ]
+    if not geoms:
+        raise _fail(path, f"wheel of '{actuator_name}' has no colliding cylinder or sphere")
+    return float(model.geom_size[geoms[0], 0]), model.body_pos[wheel].copy()
 
+
+def _check_rangefinders(
+    path: Path, model: mujoco.MjModel, chassis: int
+) -> tuple[list[int], list[float], list[float]]:
+    """The rangefinder sensor ids, ray angles [rad] and heights [m], checked right to left."""
     rangefinders = [
         s
         for s in range(model.nsensor)
@@ -289,7 +309,21 @@ def check_robot(robot: str | os.PathLike | None) -> RobotParams:
         heights.append(float(model.site_pos[site, 2]))
     if np.any(np.diff(angles) <= 0):
         raise _fail(path, "rangefinders must be ordered from the rightmost to the leftmost")
+    return rangefinders, angles, heights
 
+
+def _read_params(
+    path: Path,
+    model: mujoco.MjModel,
+    chassis: int,
+    wheels: list[tuple[float, np.ndarray]],
+    rangefinders: list[int],
+    angles: list[float],
+    heights: list[float],
+) -> RobotParams:
+    """The robot's parameters from its checked parts (wheels as radius, position pairs)."""
+    radii = [radius for radius, _ in wheels]
+    wheel_pos = [position for _, position in wheels]
     actuators = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in WHEEL_ACTUATORS]
     return RobotParams(
         name=model.names.split(b"\0", 1)[0].decode(errors="replace") or path.stem,
