@@ -34,6 +34,7 @@ from dm_control.rl import control
 
 from robotmaze.palette import LOOP_COLORS
 from robotmaze.recording import scene3d
+from robotmaze.recording.rollout_events import STEM_PASS_COLOR, log_events
 from robotmaze.recording.rollout_views import (
     SCENE,
     TIMELINE,
@@ -93,8 +94,6 @@ DEFAULT_ZONE_COLOR = (150, 150, 150, 50)
 CUE_BAND_ALPHA = 200  # of the cue band's outline while a cue is on
 CUE_BAND_LINE_RADIUS_M = 0.03
 SERIES_STYLES = {"requested": {"colors": (200, 200, 200), "widths": 3.0}}  # by series name
-STEM_PASS_COLOR = (120, 120, 120)
-COLLISION_COLOR = (220, 0, 0)
 SENSOR_COLORS = [
     (228, 26, 28), (255, 127, 0), (200, 180, 0), (77, 175, 74),
     (0, 170, 170), (55, 126, 184), (152, 78, 163), (247, 129, 191),
@@ -109,6 +108,24 @@ def _log_static(
     description: str,
 ) -> None:
     """The map, the whole trail, the description and the per-entity styling."""
+    _log_map(rec, layout, prefix)
+    _log_trail(rec, trajectory, prefix)
+    rec.log(
+        _join(prefix, "description"),
+        rr.TextDocument(
+            description
+            or f"{trajectory.steps} control steps, decisions `{trajectory.decisions() or '-'}`.",
+            media_type=rr.MediaType.MARKDOWN,
+        ),
+        static=True,
+        strict=True,
+    )
+    for path, style in _styles(trajectory).items():
+        rec.log(_join(prefix, path), style, static=True, strict=True)
+
+
+def _log_map(rec: rr.RecordingStream, layout: MazeLayout, prefix: str) -> None:
+    """The map's frame (its y axis scaled by -1), its walls and its zones."""
     rec.log(_join(prefix, "maze"), rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True, strict=True)
     closed_walls = np.concatenate([layout.walls, layout.walls[:, :1]], axis=1)
     rec.log(
@@ -130,6 +147,10 @@ def _log_static(
             static=True,
             strict=True,
         )
+
+
+def _log_trail(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> None:
+    """The whole trail of the robot on the map, logged once (static)."""
     rec.log(
         _join(prefix, "maze/trail"),
         rr.LineStrips2D(
@@ -138,17 +159,10 @@ def _log_static(
         static=True,
         strict=True,
     )
-    rec.log(
-        _join(prefix, "description"),
-        rr.TextDocument(
-            description
-            or f"{trajectory.steps} control steps, decisions `{trajectory.decisions() or '-'}`.",
-            media_type=rr.MediaType.MARKDOWN,
-        ),
-        static=True,
-        strict=True,
-    )
 
+
+def _styles(trajectory: Trajectory) -> dict[str, object]:
+    """The per-entity styling (radii, colours, series names), by entity path under the prefix."""
     styles = {
         "maze/robot": rr.Points2D.from_fields(
             radii=ROBOT_RADIUS_M, colors=ROBOT_COLOR, draw_order=30.0
@@ -184,67 +198,7 @@ def _log_static(
         )
     for name in trajectory.series:
         styles[f"series/{name}"] = rr.SeriesLines(names=name, **SERIES_STYLES.get(name, {}))
-    for path, style in styles.items():
-        rec.log(_join(prefix, path), style, static=True, strict=True)
-
-
-def _log_events(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> None:
-    """Stem passes, decisions and collision onsets as text, plot markers and map labels."""
-    stem = [e.step for e in trajectory.events if e.kind == "stem_pass"]
-    if stem:
-        rec.send_columns(
-            _join(prefix, "events/stem_passes"),
-            indexes=[rr.TimeColumn(TIMELINE, sequence=stem)],
-            columns=[
-                *rr.TextLog.columns(text=["stem pass"] * len(stem), level=["INFO"] * len(stem)),
-                *rr.Scalars.columns(scalars=np.zeros(len(stem))),
-            ],
-            strict=True,
-        )
-    decisions = [e for e in trajectory.events if e.kind == "decision"]
-    if decisions:
-        steps = [e.step for e in decisions]
-        labels = [e.label for e in decisions]
-        colors = np.array([LOOP_COLORS.get(label, STEM_PASS_COLOR) for label in labels], np.uint8)
-        rec.send_columns(
-            _join(prefix, "events/decisions"),
-            indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
-            columns=[
-                *rr.TextLog.columns(
-                    text=[f"decision {label}" for label in labels],
-                    level=["INFO"] * len(labels),
-                    color=colors,
-                ),
-                *rr.Scalars.columns(scalars=[1.0 if label == "L" else -1.0 for label in labels]),
-                *rr.SeriesPoints.columns(colors=colors),
-            ],
-            strict=True,
-        )
-        # On the map each row holds every decision so far (the count is small, so the
-        # quadratic size does not matter), so that all labels stay visible.
-        upto = np.concatenate([np.arange(k + 1) for k in range(len(decisions))])
-        rec.send_columns(
-            _join(prefix, "maze/decisions"),
-            indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
-            columns=rr.Points2D.columns(
-                positions=trajectory.pose[np.array(steps)[upto], :2],
-                labels=[labels[i] for i in upto],
-                colors=colors[upto],
-            ).partition(np.arange(1, len(decisions) + 1)),
-            strict=True,
-        )
-    onsets = np.flatnonzero(np.diff(trajectory.collisions.astype(np.int8), prepend=0) > 0)
-    if onsets.size:
-        rec.send_columns(
-            _join(prefix, "events/collisions"),
-            indexes=[rr.TimeColumn(TIMELINE, sequence=onsets)],
-            columns=rr.TextLog.columns(
-                text=["collision"] * onsets.size,
-                level=["WARN"] * onsets.size,
-                color=np.tile(np.uint8(COLLISION_COLOR), (onsets.size, 1)),
-            ),
-            strict=True,
-        )
+    return styles
 
 
 def log_rollout(
@@ -267,15 +221,25 @@ def log_rollout(
     `model` it ran (`env.physics.model.ptr`). The blueprint is not sent here (see
     `rollout_blueprint`).
     """
-    steps = trajectory.steps
     _log_static(rec, layout, trajectory, prefix, description)
     scene = _poses(trajectory, model, scene)
     if scene is not None:
         scene3d.log_scene(
             rec, layout, trajectory, scene, root=_join(prefix, SCENE), collision=collision_geoms
         )
-    time = [rr.TimeColumn(TIMELINE, sequence=np.arange(steps))]
+    time = [rr.TimeColumn(TIMELINE, sequence=np.arange(trajectory.steps))]
+    _log_robot(rec, trajectory, prefix, time)
+    _log_tutor_walls(rec, layout, trajectory, prefix)
+    _log_cue_band(rec, layout, trajectory.cues, prefix)
+    _log_series(rec, trajectory, prefix, time)
+    log_events(rec, trajectory, prefix)
 
+
+def _log_robot(
+    rec: rr.RecordingStream, trajectory: Trajectory, prefix: str, time: list[rr.TimeColumn]
+) -> None:
+    """The robot on the map at every step: its position, heading arrow and rangefinder rays."""
+    steps = trajectory.steps
     xy = trajectory.pose[:, :2]
     heading = trajectory.pose[:, 2]
     rec.send_columns(
@@ -299,6 +263,11 @@ def log_rollout(
         strict=True,
     )
 
+
+def _log_tutor_walls(
+    rec: rr.RecordingStream, layout: MazeLayout, trajectory: Trajectory, prefix: str
+) -> None:
+    """The tutor's walls on the map, only at the steps each one switches on or off."""
     # Tutor walls: rows only where a wall switches, with the segment (on) or nothing (off).
     for k, name in enumerate(TUTOR_WALLS[: trajectory.tutor_walls.shape[1]]):
         on = trajectory.tutor_walls[:, k]
@@ -314,8 +283,13 @@ def log_rollout(
             strict=True,
         )
 
-    _log_cue_band(rec, layout, trajectory.cues, prefix)
 
+def _log_series(
+    rec: rr.RecordingStream, trajectory: Trajectory, prefix: str, time: list[rr.TimeColumn]
+) -> None:
+    """The time series: ranges, commands, pose, cues and the trajectory's extra series."""
+    xy = trajectory.pose[:, :2]
+    heading = trajectory.pose[:, 2]
     scalars = {
         "sensors": trajectory.ranges,
         "commands/wheels": trajectory.wheel_commands,
@@ -333,7 +307,6 @@ def log_rollout(
             rr.Scalars.columns(scalars=np.asarray(values, np.float64)),
             strict=True,
         )
-    _log_events(rec, trajectory, prefix)
 
 
 def _poses(

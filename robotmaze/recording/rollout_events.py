@@ -1,0 +1,79 @@
+"""A rollout's events in Rerun: stem passes, decisions and collision onsets.
+
+Each kind is sent in columns on the `step` timeline, as a text log entry and, for stem passes
+and decisions, a marker on the plots (`events/stem_passes`, `events/decisions`); decisions are
+also labelled on the map (`maze/decisions`), collision onsets logged as warnings
+(`events/collisions`). `rollout_log.log_rollout` calls it after the time series.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from robotmaze.palette import LOOP_COLORS
+from robotmaze.recording.rollout_views import TIMELINE
+from robotmaze.recording.rollout_views import entity_path as _join
+from robotmaze.world.trajectory import Trajectory
+
+STEM_PASS_COLOR = (120, 120, 120)
+COLLISION_COLOR = (220, 0, 0)
+
+
+def log_events(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> None:
+    """Stem passes, decisions and collision onsets as text, plot markers and map labels."""
+    stem = [e.step for e in trajectory.events if e.kind == "stem_pass"]
+    if stem:
+        rec.send_columns(
+            _join(prefix, "events/stem_passes"),
+            indexes=[rr.TimeColumn(TIMELINE, sequence=stem)],
+            columns=[
+                *rr.TextLog.columns(text=["stem pass"] * len(stem), level=["INFO"] * len(stem)),
+                *rr.Scalars.columns(scalars=np.zeros(len(stem))),
+            ],
+            strict=True,
+        )
+    decisions = [e for e in trajectory.events if e.kind == "decision"]
+    if decisions:
+        steps = [e.step for e in decisions]
+        labels = [e.label for e in decisions]
+        colors = np.array([LOOP_COLORS.get(label, STEM_PASS_COLOR) for label in labels], np.uint8)
+        rec.send_columns(
+            _join(prefix, "events/decisions"),
+            indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
+            columns=[
+                *rr.TextLog.columns(
+                    text=[f"decision {label}" for label in labels],
+                    level=["INFO"] * len(labels),
+                    color=colors,
+                ),
+                *rr.Scalars.columns(scalars=[1.0 if label == "L" else -1.0 for label in labels]),
+                *rr.SeriesPoints.columns(colors=colors),
+            ],
+            strict=True,
+        )
+        # On the map each row holds every decision so far (the count is small, so the
+        # quadratic size does not matter), so that all labels stay visible.
+        upto = np.concatenate([np.arange(k + 1) for k in range(len(decisions))])
+        rec.send_columns(
+            _join(prefix, "maze/decisions"),
+            indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
+            columns=rr.Points2D.columns(
+                positions=trajectory.pose[np.array(steps)[upto], :2],
+                labels=[labels[i] for i in upto],
+                colors=colors[upto],
+            ).partition(np.arange(1, len(decisions) + 1)),
+            strict=True,
+        )
+    onsets = np.flatnonzero(np.diff(trajectory.collisions.astype(np.int8), prepend=0) > 0)
+    if onsets.size:
+        rec.send_columns(
+            _join(prefix, "events/collisions"),
+            indexes=[rr.TimeColumn(TIMELINE, sequence=onsets)],
+            columns=rr.TextLog.columns(
+                text=["collision"] * onsets.size,
+                level=["WARN"] * onsets.size,
+                color=np.tile(np.uint8(COLLISION_COLOR), (onsets.size, 1)),
+            ),
+            strict=True,
+        )
