@@ -21,7 +21,6 @@ actuators' ctrlrange.
 from __future__ import annotations
 
 import collections
-import dataclasses
 import os
 
 import mujoco
@@ -35,9 +34,8 @@ from robotmaze.errors import UsageError, first_line
 from robotmaze.world import variations
 from robotmaze.world.geometry import ray_segment_distances, wrap_angle_float
 from robotmaze.world.itinerary import NUM_CUES, Itinerary
-from robotmaze.world.maze import WALL_GROUP, MazeLayout
+from robotmaze.world.maze import MazeLayout
 from robotmaze.world.robot import (
-    CHASSIS,
     MODELS_DIR,
     WHEEL_ACTUATORS,
     RobotContractError,
@@ -47,58 +45,13 @@ from robotmaze.world.robot import (
 )
 from robotmaze.world.trajectory import Event
 from robotmaze.world.variations import Perturbations
+from robotmaze.world.wiring import Wiring
 
 ARENA_PATH = MODELS_DIR / "arenas" / "eight_maze.xml"
 
 PHYSICS_TIMESTEP_S = 0.005  # 200 Hz, as set in the arena file.
 CONTROL_TIMESTEP_S = 0.05  # 20 Hz: one study step, 2 cm at the paper's speed.
 DEFAULT_TIME_LIMIT_S = 1000.0  # 20,000 control steps.
-
-
-@dataclasses.dataclass(frozen=True)
-class Wiring:
-    """Indices of what the task reads in the composed model."""
-
-    sensor_adr: np.ndarray  # (8,) sensordata address of each rangefinder.
-    cutoffs: np.ndarray  # (8,) rangefinder cutoffs [m].
-    sites: np.ndarray  # (8,) rangefinder site ids.
-    chassis: int  # chassis body id.
-    free_qpos: int  # qpos address of the free joint.
-    wheel_qvel: np.ndarray  # (2,) qvel addresses of the wheel joints.
-    actuators: np.ndarray  # (2,) left, right actuator ids.
-    robot_body: np.ndarray  # (nbody,) bool: body belongs to the robot.
-    robot_geom: np.ndarray  # (ngeom,) bool: geom belongs to the robot.
-    wall_geom: np.ndarray  # (ngeom,) bool: geom is a maze wall.
-
-    @classmethod
-    def from_model(cls, model: mujoco.MjModel, namespace: str) -> Wiring:
-        """Finds the robot (attached under `namespace`) and the walls in `model`."""
-
-        def find(kind: mujoco.mjtObj, name: str) -> int:
-            return mujoco.mj_name2id(model, kind, f"{namespace}/{name}")
-
-        chassis = find(mujoco.mjtObj.mjOBJ_BODY, CHASSIS)
-        rangefinders = np.flatnonzero(model.sensor_type == mujoco.mjtSensor.mjSENS_RANGEFINDER)
-        actuators = np.array([find(mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in WHEEL_ACTUATORS])
-        wheel_joints = model.actuator_trnid[actuators, 0]
-        # The free joint sits on the attachment frame, the chassis' root body.
-        root = model.body_rootid[chassis]
-        free_joint = int(model.body_jntadr[root])
-        robot_body = model.body_rootid == root
-        return cls(
-            sensor_adr=model.sensor_adr[rangefinders].copy(),
-            cutoffs=model.sensor_cutoff[rangefinders].copy(),
-            sites=model.sensor_objid[rangefinders].copy(),
-            chassis=chassis,
-            free_qpos=int(model.jnt_qposadr[free_joint]),
-            wheel_qvel=model.jnt_dofadr[wheel_joints].copy(),
-            actuators=actuators,
-            robot_body=robot_body,
-            robot_geom=robot_body[model.geom_bodyid],
-            wall_geom=(model.geom_group == WALL_GROUP)
-            & (model.geom_bodyid == 0)
-            & (model.geom_contype | model.geom_conaffinity > 0),
-        )
 
 
 class Physics(mjcf.Physics):
