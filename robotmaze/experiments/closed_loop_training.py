@@ -166,6 +166,9 @@ def run(
             "data_seeds": list(data_seeds),
             "esn_seeds": list(esn_seeds),
             "pairs_done": [[r["data_seed"], r["esn_seed"]] for r in rows[::2]],
+            "recorded_pair": (
+                None if shown is None else {k: shown[k] for k in ("data_seed", "esn_seed")}
+            ),
             "robot": robot,
             "perturb": perturb,
             **summarize(rows, steps, long_steps),
