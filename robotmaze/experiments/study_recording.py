@@ -17,7 +17,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from robotmaze.analysis.report import Analysis
-from robotmaze.experiments import experiment1, experiment2
+from robotmaze.experiments import experiment1, experiment2, experiment2_recording
 from robotmaze.learning.dataset import Dataset
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording.analysis_log import TRUTH_COLOR, decoding_view, log_analysis, pca_view
@@ -64,7 +64,7 @@ def write_recording(
             entity = f"experiment1/open_loop/{name}"
             rec.log(entity, rr.SeriesLines(names=name, colors=color), static=True, strict=True)
             rec.send_columns(entity, time_column, rr.Scalars.columns(scalars=values), strict=True)
-        experiment2.log_runs(
+        experiment2_recording.log_runs(
             rec,
             layout,
             trajectories,
