@@ -55,10 +55,15 @@ def test_same_seed_same_weights(workdir):
     a, _ = training.train(data, config, 4)
     b, _ = training.train(data, config, 4)
     c, _ = training.train(data, config, 5)
-    loaded = Esn.load(workdir / "model.npz")
     np.testing.assert_array_equal(a.Wout, b.Wout)
-    np.testing.assert_array_equal(a.Wout, loaded.Wout)
     assert not np.array_equal(a.Wout, c.Wout)
+    # The command, run again, writes the same file. (Not compared with `a`: the ridge solve's
+    # last bits depend on the BLAS thread count, which other tests in this process may set.)
+    result = _run("-m", "robotmaze", "train", "--data", "data.npz", "--config", "small.toml",
+                  "--seed", "4", "--out", "again.npz", cwd=workdir)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    np.testing.assert_array_equal(Esn.load(workdir / "again.npz").Wout,
+                                  Esn.load(workdir / "model.npz").Wout)  # fmt: skip
 
 
 def test_esn_rollout_writes_its_summary_and_output(workdir, rerun_env):
