@@ -1,7 +1,10 @@
 """Shared fixtures: headless rendering, and rerun's CLI kept out of the home directory."""
 
 import os
+import zipfile
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 # A small ESN config for end-to-end runs of the CLI and scripts (fast, not the tuned one).
@@ -80,3 +83,17 @@ def cued_model_path(cued_data_50k, tmp_path_factory):
     path = tmp_path_factory.mktemp("cued_model") / "cued.npz"
     model.save(path, extra=result["extra"])
     return path
+
+
+def write_npz_declaring(path: Path, arrays: dict, name: str, shape: tuple[int, ...]) -> None:
+    """Writes `arrays` as an .npz whose member `name` only declares `shape` in its header
+    (followed by 64 zero bytes): a file that would take that much memory if read blindly."""
+    with zipfile.ZipFile(path, "w") as archive:
+        for key, array in arrays.items():
+            with archive.open(f"{key}.npy", "w") as member:
+                if key == name:
+                    header = {"descr": "<f8", "fortran_order": False, "shape": shape}
+                    np.lib.format.write_array_header_1_0(member, header)
+                    member.write(b"\0" * 64)
+                else:
+                    np.lib.format.write_array(member, array)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import write_npz_declaring
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
@@ -277,15 +278,7 @@ def test_npz_files_of_random_bytes(data, wrapping):
 def test_a_dataset_declaring_a_billion_rows_is_refused_before_reading(dataset_arrays):
     """The header says 10**9 rows (8 GB); the check reads it and stops."""
     path = SCRATCH / "huge.npz"
-    with zipfile.ZipFile(path, "w") as archive:
-        for name, array in dataset_arrays.items():
-            with archive.open(f"{name}.npy", "w") as member:
-                if name == "target":
-                    header = {"descr": "<f8", "fortran_order": False, "shape": (10**9,)}
-                    np.lib.format.write_array_header_1_0(member, header)
-                    member.write(b"\0" * 64)
-                else:
-                    np.lib.format.write_array(member, array)
+    write_npz_declaring(path, dataset_arrays, "target", (10**9,))
     with pytest.raises(UsageError, match="1 <= steps <= 1,000,000"):
         dataset.Dataset.load(path)
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import write_npz_declaring
 from test_reservoir_network import SMALL, TRAIN_STEPS, fitted, memory_task
 
 from robotmaze.errors import UsageError
@@ -177,15 +177,7 @@ def test_a_huge_declared_array_is_refused_from_its_header(saved_model, tmp_path)
     with np.load(saved_model) as archive:
         arrays = dict(archive)
     path = tmp_path / "huge.npz"
-    with zipfile.ZipFile(path, "w") as archive:
-        for name, array in arrays.items():
-            with archive.open(f"{name}.npy", "w") as member:
-                if name == "W_data":
-                    header = {"descr": "<f8", "fortran_order": False, "shape": (10**12,)}
-                    np.lib.format.write_array_header_1_0(member, header)
-                    member.write(b"\0" * 64)
-                else:
-                    np.lib.format.write_array(member, array)
+    write_npz_declaring(path, arrays, "W_data", (10**12,))
     with pytest.raises(UsageError, match=r"W_data has shape \(1000000000000,\)"):
         Esn.load(path)
 
