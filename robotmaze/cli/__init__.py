@@ -11,7 +11,9 @@ robustness, the study); `arguments` the argument types and groups they share.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from types import ModuleType
@@ -59,13 +61,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `robotmaze` console script (and of the scripts in `scripts/`)."""
     command = "robotmaze"
     try:
-        # Imported here for the reason of `_command_modules` (NumPy, the first heavy import).
-        from robotmaze.files import handle_termination
+        with _signals_held():
+            # Imported here for the reason of `_command_modules` (NumPy, the first heavy one).
+            from robotmaze.files import handle_termination
 
-        handle_termination()  # SIGTERM/SIGHUP unwind like Ctrl-C: temporary files removed.
+            handle_termination()  # SIGTERM/SIGHUP unwind like Ctrl-C: temporaries removed.
+            parser = build_parser()
         # MuJoCo's warnings reach absl's log; an unstable run is reported once, below.
         logging.getLogger("absl").setLevel(logging.ERROR)
-        args = build_parser().parse_args(argv)
+        args = parser.parse_args(argv)
         command = f"robotmaze {args.command}"
         func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
@@ -73,6 +77,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as interrupt:  # Ctrl-C, or SIGTERM as `files.Terminated`.
-        print(f"{command}: {str(interrupt) or 'interrupted'}", file=sys.stderr)
-        signum = getattr(interrupt, "signum", None)
-        return 128 + signum if signum is not None else EXIT_INTERRUPTED
+        return _interrupted(command, interrupt)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Holds Ctrl-C and SIGTERM back while the command modules import, then delivers them.
+
+    An interrupt that lands inside a C extension's initialisation (MuJoCo's) or an import
+    lock's callback turns into an ImportError or is swallowed; held, it arrives once the
+    imports are done, inside `main`'s handling (one line, exit 130 or 143).
+    """
+    held = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
+
+
+def _interrupted(command: str, interrupt: KeyboardInterrupt) -> int:
+    """One line on stderr; exit 130 for Ctrl-C, 128 + the signal for a `files.Terminated`."""
+    print(f"{command}: {str(interrupt) or 'interrupted'}", file=sys.stderr)
+    signum = getattr(interrupt, "signum", None)
+    return 128 + signum if signum is not None else EXIT_INTERRUPTED
