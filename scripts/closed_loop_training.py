@@ -1,9 +1,9 @@
-"""Plain cloning against on-policy training (issue 12), headless: alternating runs out of N.
+"""Plain cloning against the cures tried (issue 12), headless: alternating runs out of N.
 
     python scripts/closed_loop_training.py --data-seeds 0 11 23 1 2 --esn-seeds 0 1 --workers 1
 
 Writes results/closed_loop_training.{json,md} and recordings/closed_loop_training.rrd (a run
-that fails under plain cloning beside the same seeds trained on policy); see
+that fails under plain cloning beside the same seeds trained by the other methods); see
 `robotmaze.experiments.closed_loop_training`.
 """
 
@@ -24,6 +24,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--perturb", help='perturbations, e.g. "sensor_noise=0.02"')
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--scheduler", help='a Dask scheduler address, or "local"')
+    parser.add_argument(
+        "--methods", nargs="+", choices=list(experiment.METHODS), default=list(experiment.METHODS)
+    )
     parser.add_argument("--out", default="results/closed_loop_training.json")
     parser.add_argument("--rrd", default="recordings/closed_loop_training.rrd")
     args = parser.parse_args(argv)
@@ -41,6 +44,7 @@ def main(argv: list[str]) -> int:
         scheduler=args.scheduler,
         robot=args.robot,
         perturb=args.perturb,
+        methods=args.methods,
         on_partial=write,  # Outputs after every pair, so a run stopped early keeps its pairs.
     )
     experiment.write_outputs(results, shown, args.out, args.rrd, command)

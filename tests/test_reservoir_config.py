@@ -85,6 +85,7 @@ def test_preset_files_are_package_data():
         "esn_cued.toml",
         "esn_cued_physics.toml",
         "esn_uncued.toml",
+        "esn_uncued_blend.toml",
         "esn_uncued_code.toml",
         "esn_uncued_dagger.toml",
         "esn_uncued_physics.toml",

@@ -234,7 +234,7 @@ def test_heading_vector_target_ignores_whole_turns_the_heading_target_cannot(tas
     turns = np.cumsum(np.random.default_rng(3).random(len(target)) < 0.004) % 3
     heading = 2.0 * target / np.ptp(target) + 2 * np.pi * turns  # Spans 2 rad plus turns.
     errors = {}
-    for kind in targets.TARGETS:
+    for kind in ("heading", "heading_vector"):
         config = dataclasses.replace(SMALL, target=kind)
         model, result = train_and_evaluate(inputs, heading, config, seed=1)
         assert model.Wout.shape == (SMALL.units + 8, targets.n_outputs(kind))

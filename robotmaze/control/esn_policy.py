@@ -54,14 +54,13 @@ class EsnPolicy:
         return observation["ranges"]
 
     def __call__(self, observation: collections.OrderedDict) -> np.ndarray:
-        heading = self.esn.step(self.inputs(observation))
+        yaw = float(observation["pose"][2])
+        heading = self.esn.step(self.inputs(observation), yaw)
         if self.esn.config.target == "heading":
             self.heading_command = heading
         else:
             self.heading_command += wrap_angle_float(heading - self.heading_command)
-        return drive.wheel_speeds(
-            self.heading_command, float(observation["pose"][2]), self.robot, self.control_timestep
-        )
+        return drive.wheel_speeds(self.heading_command, yaw, self.robot, self.control_timestep)
 
 
 def esn_closed_loop(

@@ -1,18 +1,20 @@
-"""Plain cloning against on-policy training (issue 12): how often the uncued ESN alternates.
+"""Plain cloning against the cures tried (issue 12): how often the uncued ESN alternates.
 
 For every data seed a tutor dataset (the reference alternation, 50,000 steps) is recorded;
-for every ESN seed two models are trained on it: the paper's plain cloning
-(`uncued_physics`) and the on-policy recipe (`uncued_dagger`: leak 0.1, (cos, sin) target,
-DAgger rounds). Each drives alone from where its training ended for `long_steps` steps, as
-experiment 1's closed loop does (`closed_loop.drive`). A run "alternates for N steps" when
-its first failure (collision, off course, repeated decision, stall) comes at step N or later,
-so the `steps` (7000) score is read off the same run as the `long_steps` (20,000) one: the
-closed loop is deterministic, and a failure before step N is the same in both.
+for every ESN seed a model per method is trained on it (`METHODS`): the paper's plain
+cloning (`uncued_physics`), the on-policy recipe (`uncued_dagger`: leak 0.1, (cos, sin)
+target, DAgger rounds) and the blended target (`uncued_blend`: leak 0.1, the
+"heading_and_turn" target, plain ridge). Each drives alone from where its training ended
+for `long_steps` steps, as experiment 1's closed loop does (`closed_loop.drive`). A run
+"alternates for N steps" when its first failure (collision, off course, repeated
+decision, stall) comes at step N or later, so the `steps` (7000) score is read off the
+same run as the `long_steps` (20,000) one: the closed loop is deterministic, and a failure
+before step N is the same in both.
 
 The rates come with 95% Wilson intervals (`summaries.wilson_interval`), and the cost with
-them: the on-policy training's time (fit plus rounds) against the plain fit's. The
-recording shows a run that fails under plain cloning next to the same seeds trained on
-policy.
+them: each method's training time (fit plus rounds) against the plain fit's. The
+recording shows a run that fails under plain cloning next to the same seeds trained by
+the other methods, the last of which passes.
 """
 
 from __future__ import annotations
@@ -36,9 +38,10 @@ from robotmaze.recording import rollout_log as recording
 from robotmaze.reservoir.config import load_config
 from robotmaze.world.task import load
 
-METHODS = {"plain": "uncued_physics", "dagger": "uncued_dagger"}  # method -> preset
+METHODS = {"plain": "uncued_physics", "dagger": "uncued_dagger", "blend": "uncued_blend"}
 STEPS, LONG_STEPS = 7000, 20_000  # The issue's two closed-loop lengths.
 DATA_STEPS = 50_000  # Of each tutor dataset (as experiment 1's).
+ESN_SEEDS_PER_JOB = 5  # Pairs per job: each job records its dataset once (12 s) for these.
 
 
 def alternates_for(summary: dict[str, Any], steps: int) -> bool:
@@ -55,9 +58,11 @@ def data_seed_job(
     long_steps: int,
     robot: str | None = None,
     perturb: str | None = None,
+    methods: Sequence[str] = tuple(METHODS),
 ) -> dict[str, Any]:
     """Every (method, ESN seed) run on the dataset of `data_seed`; with the rollouts
-    (first `steps` steps) of the first ESN seed that fails plainly and passes on policy."""
+    (first `steps` steps) of the first ESN seed that fails plainly and passes by the last
+    method."""
     began = time.perf_counter()
     data, _ = dataset.generate(
         robot, steps=DATA_STEPS, seed=data_seed, perturb=perturb, progress=False
@@ -66,7 +71,8 @@ def data_seed_job(
     rows, shown = [], None
     for esn_seed in esn_seeds:
         logs = {}
-        for method, preset in METHODS.items():
+        for method in methods:
+            preset = METHODS[method]
             model, result = train(data, load_config(preset), esn_seed)
             start = result["extra"]["closed_loop_start"]
             summary, log = drive(model, start, long_steps, robot=robot, perturb=perturb)
@@ -89,7 +95,8 @@ def data_seed_job(
                 }
             )
             logs[method] = (summary, log.truncated(min(steps, log.steps)))
-        if shown is None and not rows[-2]["alternates"] and rows[-1]["alternates"]:
+        plain_fails = "plain" in logs and logs["plain"][0]["first_failure_step"] is not None
+        if shown is None and plain_fails and rows[-1]["alternates"]:
             shown = {"esn_seed": esn_seed, "runs": logs}
     return {"data_seed": data_seed, "rows": rows, "data_seconds": data_seconds, "shown": shown}
 
@@ -108,10 +115,11 @@ def _round_failures(report: dict[str, Any] | None) -> list[dict[str, Any]]:
 
 
 def summarize(rows: Sequence[dict[str, Any]], steps: int, long_steps: int) -> dict[str, Any]:
-    """Per method: alternating runs out of N at both lengths with Wilson intervals, and the
-    mean training time; plus the cost ratio (on-policy training over the plain fit)."""
+    """Per method run: alternating runs out of N at both lengths with Wilson intervals, the
+    mean training time and its ratio to the plain fit's ("cost_vs_plain"); plus
+    "cost_ratio", on-policy training over the plain fit (None without both)."""
     table = {}
-    for method in METHODS:
+    for method in [m for m in METHODS if any(r["method"] == m for r in rows)]:
         mine = [r for r in rows if r["method"] == method]
         entry: dict[str, Any] = {"preset": METHODS[method], "runs": len(mine)}
         for key, length in (("alternates", steps), ("alternates_long", long_steps)):
@@ -126,8 +134,11 @@ def summarize(rows: Sequence[dict[str, Any]], steps: int, long_steps: int) -> di
             np.mean([r["fit_seconds"] + r["on_policy_seconds"] for r in mine])
         )
         table[method] = entry
-    plain, dagger = table["plain"]["train_seconds"], table["dagger"]["train_seconds"]
-    return {"methods": table, "cost_ratio": dagger / plain if plain else None}
+    plain = table.get("plain", {}).get("train_seconds")
+    for entry in table.values():
+        entry["cost_vs_plain"] = entry["train_seconds"] / plain if plain else None
+    ratio = table["dagger"]["cost_vs_plain"] if "dagger" in table else None
+    return {"methods": table, "cost_ratio": ratio}
 
 
 def run(
@@ -140,21 +151,35 @@ def run(
     scheduler: str | None = None,
     robot: str | None = None,
     perturb: str | None = None,
+    methods: Sequence[str] = tuple(METHODS),
     on_partial: Callable[[dict[str, Any], dict[str, Any] | None], None] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """The comparison, one job per (data seed, ESN seed) pair (each records its dataset:
-    finer jobs share the machine better); returns the results and the pair shown.
+    """The comparison, one job per data seed and `ESN_SEEDS_PER_JOB` ESN seeds (each job
+    records its dataset: finer jobs share the machine better, coarser ones record fewer);
+    returns the results and the pair shown.
 
-    `on_partial(results, shown)`, if given, sees the results of the pairs done so far after
-    each, so a long run can be written as it goes (and stopped early).
+    `methods` are keys of `METHODS` (all by default). `on_partial(results, shown)`, if
+    given, sees the results of the pairs done so far after each job, so a long run can be
+    written as it goes (and stopped early).
     """
     began = time.perf_counter()
-    pairs = [(d, e) for d in data_seeds for e in esn_seeds]
+    groups = [
+        (d, list(esn_seeds[i : i + ESN_SEEDS_PER_JOB]))
+        for d in data_seeds
+        for i in range(0, len(esn_seeds), ESN_SEEDS_PER_JOB)
+    ]
     job_list = [
         functools.partial(
-            data_seed_job, d, [e], steps=steps, long_steps=long_steps, robot=robot, perturb=perturb
+            data_seed_job,
+            d,
+            group,
+            steps=steps,
+            long_steps=long_steps,
+            robot=robot,
+            perturb=perturb,
+            methods=methods,
         )
-        for d, e in pairs
+        for d, group in groups
     ]
 
     def collected(done: Sequence[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any] | None]:
@@ -165,7 +190,8 @@ def run(
         results = {
             "data_seeds": list(data_seeds),
             "esn_seeds": list(esn_seeds),
-            "pairs_done": [[r["data_seed"], r["esn_seed"]] for r in rows[::2]],
+            "methods_run": list(methods),
+            "pairs_done": [[r["data_seed"], r["esn_seed"]] for r in rows[:: len(methods)]],
             "recorded_pair": (
                 None if shown is None else {k: shown[k] for k in ("data_seed", "esn_seed")}
             ),
@@ -184,9 +210,9 @@ def run(
         job_list,
         workers=workers,
         scheduler=scheduler,
-        labels=[f"data seed {d} / ESN seed {e}" for d, e in pairs],
-        description="pairs",
-        unit="pair",
+        labels=[f"data seed {d} / ESN seeds {group}" for d, group in groups],
+        description="jobs",
+        unit="job",
         on_result=(lambda done: on_partial(*collected(done))) if on_partial else None,
     )
     return collected(done)
@@ -195,7 +221,7 @@ def run(
 def markdown(results: dict[str, Any], command: str = "") -> str:
     """The results as a markdown report: the table, the cost, every run."""
     lines = [
-        "# Closed-loop training: plain cloning against on-policy training (issue 12)",
+        "# Closed-loop training: plain cloning against the cures tried (issue 12)",
         "",
         f"Data seeds {results['data_seeds']} x ESN seeds {results['esn_seeds']}, "
         f"robot {results['robot'] or 'reference'}, perturbations {results['perturb'] or 'none'}. "
@@ -223,11 +249,18 @@ def markdown(results: dict[str, Any], command: str = "") -> str:
             f"| {method} | {entry['preset']} | {cells[0]} | {cells[1]} "
             f"| {entry['train_seconds']:.0f} |"
         )
-    ratio = results["cost_ratio"]
+    costs = [
+        f"{method} {entry['cost_vs_plain']:.2f}x"
+        for method, entry in results["methods"].items()
+        if method != "plain" and entry.get("cost_vs_plain") is not None
+    ]
+    if costs:
+        lines += [
+            "",
+            f"Cost against the plain fit: {', '.join(costs)} (training time, fit plus rounds, "
+            "mean wall clock per model on the shared machine; the tutor data not counted).",
+        ]
     lines += [
-        "",
-        f"Cost: on-policy training (fit + rounds) takes {ratio:.2f}x the plain fit "
-        "(mean wall clock per model, on the shared machine; the tutor data not counted).",
         "",
         "| data seed | ESN seed | method | first failure | kind | decisions |",
         "|---|---|---|---|---|---|",
@@ -242,13 +275,13 @@ def markdown(results: dict[str, Any], command: str = "") -> str:
 
 
 def write_recording(path: str | os.PathLike, shown: dict[str, Any], layout: Any) -> None:
-    """The failing plain run and the on-policy run of the same seeds, side by side."""
+    """The failing plain run and the other methods' runs of the same seeds, side by side."""
     title = f"data seed {shown['data_seed']}, ESN seed {shown['esn_seed']}"
     views = [
         recording.rollout_view(method, maze_size=layout.size, name=f"{method} ({title})")
-        for method in METHODS
+        for method in shown["runs"]
     ]
-    side_by_side = rrb.Horizontal(*views, name="plain vs on-policy")
+    side_by_side = rrb.Horizontal(*views, name="plain vs cures")
     with recording.recording_file(
         str(path), recording.blueprint(side_by_side), recording_name="closed-loop training"
     ) as rec:

@@ -83,10 +83,12 @@ class Start:
 
 @dataclasses.dataclass
 class Rollout:
-    """What one collection rollout recorded: features and labels per step, and its end."""
+    """What one collection rollout recorded: features, labels and the robot's yaw per step
+    (a "heading_and_turn" target encodes its labels with it), and its end."""
 
     features: np.ndarray
     labels: np.ndarray
+    yaw: np.ndarray
     failure: tuple[int, str] | None
 
 
@@ -148,12 +150,12 @@ def collect(
     policy.reset(timestep.observation)
     n_inputs = esn.n_features - esn.config.units
     features = np.empty((steps, esn.n_features))
-    labels = np.empty(steps)
+    labels, yaws = np.empty(steps), np.empty(steps)
     seen, last_pass, decisions, failure = 0, 0, [], None
     t = 0
     for t in range(steps):
         obs = timestep.observation
-        yaw = float(obs["pose"][2])
+        yaw = yaws[t] = float(obs["pose"][2])
         previous = policy.heading_command
         policy(obs)  # The ESN's step; its wheel speeds are replaced by the noisy ones below.
         features[t, :n_inputs] = obs["ranges"][:n_inputs]
@@ -171,7 +173,7 @@ def collect(
             failure = (t, kind)
             break
     kept = t + 1
-    return Rollout(features[:kept], labels[:kept], failure)
+    return Rollout(features[:kept], labels[:kept], yaws[:kept], failure)
 
 
 def _failure(task: Any, seen: int, decisions: list[str], last_pass: int, t: int) -> tuple[str, int]:
@@ -224,7 +226,7 @@ def dagger(
         while collected < steps:
             start = first if rollouts == 0 else restarts[int(rng.integers(len(restarts)))]
             run = collect(esn, env, start, steps - collected, rng)
-            encoded = targets.encode(esn.config.target, run.labels)
+            encoded = targets.encode(esn.config.target, run.labels, run.yaw)
             corrections.add(run.features, encoded, weight=CORRECTION_WEIGHT)
             collected += len(run.labels)
             rollouts += 1

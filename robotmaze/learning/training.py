@@ -52,6 +52,7 @@ def train_and_evaluate(
     seed: int,
     *,
     refine: Refine | None = None,
+    yaw: np.ndarray | None = None,
 ) -> tuple[Esn, dict[str, Any]]:
     """Builds an ESN, fits it on the first `train_steps` steps, tests it open loop on the rest.
 
@@ -66,6 +67,8 @@ def train_and_evaluate(
       headings: (T,) or (T, 1), the tutor's unwrapped heading [rad].
       config: hyperparameters.
       seed: decides every matrix and the noise.
+      yaw: (T,), the robot's heading at each step [rad], which a "heading_and_turn"
+        target is encoded and read back with (`reservoir.targets`); ignored by the others.
       refine: run on the fitted ESN (its training samples kept in `training_set`) before
         the test, e.g. on-policy rounds; its report goes into the result's "refine", its
         time into "refine_seconds".
@@ -91,7 +94,9 @@ def train_and_evaluate(
     start = time.perf_counter()
     esn = Esn(config, seed)
     built = time.perf_counter()
-    esn.fit(x, y, keep_states=refine is not None)
+    if yaw is not None:
+        yaw = series.check_headings(yaw, len(x))
+    esn.fit(x, y, keep_states=refine is not None, yaw=yaw)
     fitted = time.perf_counter()
     refined = refine(esn) if refine is not None else None
     esn.training_set = None  # Half a GB at 45,000 steps: not kept past the refinement.
@@ -102,10 +107,11 @@ def train_and_evaluate(
     state_after_test = esn.state
     esn.restore(end_of_training)
     test = y[config.train_steps :]
-    predictions = targets.decode(config.target, outputs)
+    test_yaw = None if yaw is None else yaw[config.train_steps :]
+    predictions = targets.decode(config.target, outputs, test_yaw)
     result = {
         "metrics": {
-            **metrics(targets.encode(config.target, test), outputs),
+            **metrics(targets.encode(config.target, test, test_yaw), outputs),
             "heading_rmse_rad": heading_error_rad(test, predictions),
         },
         "predictions": predictions,
@@ -166,7 +172,9 @@ def train(
     refine = None
     if config.training == "dagger":
         refine = _dagger_refine(data, config)
-    model, result = train_and_evaluate(inputs, data.target, config, seed, refine=refine)
+    model, result = train_and_evaluate(
+        inputs, data.target, config, seed, refine=refine, yaw=data.pose[:, 2]
+    )
     start = config.train_steps
     if config.cued:
         start = _cued_start(data.decision_steps, config.train_steps, len(inputs))

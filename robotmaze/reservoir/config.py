@@ -36,6 +36,7 @@ PRESET_NAMES = (
     "uncued_physics",
     "cued_physics",
     "uncued_dagger",
+    "uncued_blend",
 )
 # How the readout is trained (`robotmaze.learning.training`): "plain", ridge on the tutor
 # data alone (the paper's cloning), or "dagger", then on-policy rounds on the ESN's own
@@ -86,7 +87,8 @@ class EsnConfig:
         and tests on the rest.
       input_to_readout: the readout sees [u; x] (the paper's equation) rather than x alone.
       target: what the readout outputs (`robotmaze.reservoir.targets`): "heading", the unwrapped
-        heading (the paper's), or "heading_vector", its (cos, sin), which has no winding.
+        heading (the paper's), "heading_vector", its (cos, sin), which has no winding, or
+        "heading_and_turn", (cos, sin) and the turn from the robot's yaw, averaged.
       dtype: "float64" (every result so far) or "float32", the type the reservoir runs in
         (the same matrices drawn from the seed, cast; the readout stays float64). Left out
         of `to_dict` when it is the default, so files written before it existed are unchanged.
@@ -119,7 +121,7 @@ class EsnConfig:
 
     @property
     def n_outputs(self) -> int:
-        """Readout outputs: 1 for "heading", 2 for "heading_vector"."""
+        """Readout outputs: 1 for "heading", 2 for "heading_vector", 3 for "heading_and_turn"."""
         return targets.n_outputs(self.target)
 
     @property

@@ -210,7 +210,14 @@ class Esn:
 
     # Training.
 
-    def fit(self, inputs: np.ndarray, headings: np.ndarray, *, keep_states: bool = False) -> Esn:
+    def fit(
+        self,
+        inputs: np.ndarray,
+        headings: np.ndarray,
+        *,
+        keep_states: bool = False,
+        yaw: np.ndarray | None = None,
+    ) -> Esn:
         """Trains the readout on the first `train_steps` steps, from a zero state; returns self.
 
         The samples are `training_samples(inputs, headings)`; the readout is solved as
@@ -220,21 +227,30 @@ class Esn:
         refits (`fit_readout`, `training_set.sums()`) need no second reservoir run.
         UsageError on wrong shapes, non-finite values, or no more steps than `warmup`.
         """
-        samples = self.training_samples(inputs, headings)
+        samples = self.training_samples(inputs, headings, yaw)
         ridge = self.config.ridge
         self.set_readout(readout.fit_like_reservoirpy(samples.features, samples.targets, ridge))
         self.training_set = samples if keep_states else None
         return self
 
-    def training_samples(self, inputs: np.ndarray, headings: np.ndarray) -> readout.TrainingSet:
+    def training_samples(
+        self, inputs: np.ndarray, headings: np.ndarray, yaw: np.ndarray | None = None
+    ) -> readout.TrainingSet:
         """The readout's training samples: the reservoir run from zero (noise on) over the
         first min(T, train_steps) rows of `inputs` (T, n_inputs), less the first `warmup`,
-        with the tutor's (unwrapped) `headings` (T,) [rad] encoded as `config.target` says.
+        with the tutor's (unwrapped) `headings` (T,) [rad] encoded as `config.target` says
+        (with the robot's `yaw` (T,) [rad] for a "heading_and_turn" target).
         The state is left at the end of the run. The states are written straight into the
         features block (no second copy of a long run); the numbers are those of the node's
         `run` followed by `features`, bit for bit."""
         x = series.check_inputs(inputs, self.config.n_inputs)
-        y = targets.encode(self.config.target, series.check_headings(headings, len(x)))
+        headings = series.check_headings(headings, len(x))
+        if yaw is not None:
+            yaw = series.check_headings(yaw, len(x))
+        try:
+            y = targets.encode(self.config.target, headings, yaw)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
         steps, warmup = min(len(x), self.config.train_steps), self.config.warmup
         if steps <= warmup:
             raise UsageError(f"need more than warmup = {warmup} training steps, got {steps}")
@@ -271,16 +287,19 @@ class Esn:
 
     # Running.
 
-    def run(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def run(
+        self, inputs: np.ndarray, yaw: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Runs the network open loop on recorded inputs (T, n_inputs), from the current state.
 
         Returns (headings (T,), states (T, units)): row t is the state after input t and the
         heading read from the readout there (`targets.decode`: in [-pi, pi] for a
-        "heading_vector" target). The state after the last row is kept. UsageError on wrong
+        "heading_vector" target; `yaw` (T,), the robot's heading at each row, is needed by a
+        "heading_and_turn" one). The state after the last row is kept. UsageError on wrong
         shapes or non-finite inputs, RuntimeError before `fit`.
         """
         outputs, states = self.run_outputs(inputs)
-        return targets.decode(self.config.target, outputs), states
+        return targets.decode(self.config.target, outputs, yaw), states
 
     def run_outputs(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`run`, returning the raw readout outputs (T, n_outputs) instead of headings."""
@@ -293,8 +312,9 @@ class Esn:
             outputs[t] = f @ w  # BLAS call over all rows would differ in the last bits).
         return outputs + c, states
 
-    def step(self, u: np.ndarray) -> float:
-        """One closed-loop step: feeds input `u` (n_inputs,), returns the heading [rad].
+    def step(self, u: np.ndarray, yaw: float | None = None) -> float:
+        """One closed-loop step: feeds input `u` (n_inputs,), returns the heading [rad]
+        (`yaw`, the robot's heading [rad], is needed by a "heading_and_turn" target).
 
         This is the robot controller's hot loop; its cost is essentially that of the sparse
         W @ x product (`update.Update`; the features row [u; x] is one reused buffer). Inputs
@@ -311,7 +331,7 @@ class Esn:
         if self.config.input_to_readout:
             row[: len(u)] = u
         row[len(row) - len(s) :] = s
-        return float(targets.decode(self.config.target, row @ w + c))
+        return targets.decode_one(self.config.target, row @ w + c, yaw)
 
     def _run_into(self, inputs: np.ndarray, out: np.ndarray | None) -> None:
         """Advances the state over `inputs` (T, n_inputs), the states into `out` (T, units)."""

@@ -12,14 +12,28 @@ Two encodings of the tutor's heading command:
   the cued ESN needs, since its training sequence mixes repeats and alternations. The
   drive steers toward the heading modulo 2 pi (`drive.wheel_speeds` wraps the error), so
   nothing is lost for control.
+- "heading_and_turn": three outputs, two readouts of the same reservoir averaged: the
+  (cos, sin) of the heading, and the turn, the heading relative to the robot's own
+  heading (its yaw, which the drive reads anyway). The command is
+  yaw + (1 - TURN_WEIGHT) wrap(atan2(sin, cos) - yaw) + TURN_WEIGHT turn.
+  The two fail differently (issue 12, measured in results/closed_loop_training.md): the
+  absolute heading carries which loop comes next but reacts late to the walls (the
+  missed turns into the stem at the left intersection, a robot steering into the outer
+  wall), since turning away from a wall is a rotation of (cos, sin) that depends on the
+  heading itself, not a linear function of the sensors; the turn is that linear function
+  (the tutor's own rule is one) but forgets the loop (10 steps of leak). Averaged, the
+  closed loop keeps both. Encoding and decoding it need the yaw at each step.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-TARGETS = ("heading", "heading_vector")
-_OUTPUTS = {"heading": 1, "heading_vector": 2}
+from robotmaze.world.geometry import wrap_angle, wrap_angle_float
+
+TARGETS = ("heading", "heading_vector", "heading_and_turn")
+_OUTPUTS = {"heading": 1, "heading_vector": 2, "heading_and_turn": 3}
+TURN_WEIGHT = 0.5  # Of the turn readout in a "heading_and_turn" command (0.5: a plain mean).
 
 
 def n_outputs(kind: str) -> int:
@@ -27,21 +41,54 @@ def n_outputs(kind: str) -> int:
     return _OUTPUTS[kind]
 
 
-def encode(kind: str, heading: np.ndarray) -> np.ndarray:
-    """(T,) headings [rad] -> (T, n_outputs(kind)) readout targets."""
+def needs_yaw(kind: str) -> bool:
+    """Whether encoding and decoding `kind` take the robot's yaw."""
+    return kind == "heading_and_turn"
+
+
+def encode(kind: str, heading: np.ndarray, yaw: np.ndarray | None = None) -> np.ndarray:
+    """(T,) headings [rad] -> (T, n_outputs(kind)) readout targets; `yaw` (T,) [rad], the
+    robot's heading at each step, for "heading_and_turn" (ignored by the others)."""
     heading = np.asarray(heading, dtype=np.float64)
     if kind == "heading":
         return heading[:, None]
-    return np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    vector = [np.cos(heading), np.sin(heading)]
+    if kind == "heading_and_turn":
+        vector.append(wrap_angle(heading - _yaw(yaw, heading.shape)))
+    return np.stack(vector, axis=1)
 
 
-def decode(kind: str, outputs: np.ndarray) -> np.ndarray:
+def decode(kind: str, outputs: np.ndarray, yaw: np.ndarray | float | None = None) -> np.ndarray:
     """(..., n_outputs(kind)) readout outputs -> (...) headings [rad].
 
     "heading" gives the output unchanged; "heading_vector" gives atan2(sin, cos), in
-    [-pi, pi] (the direction of the output vector, whatever its length).
+    [-pi, pi] (the direction of the output vector, whatever its length);
+    "heading_and_turn" gives yaw plus the weighted mean of the two readouts' offsets from
+    it (module docstring), within pi of `yaw` (...) [rad].
     """
     outputs = np.asarray(outputs, dtype=np.float64)
     if kind == "heading":
         return outputs[..., 0]
-    return np.arctan2(outputs[..., 1], outputs[..., 0])
+    absolute = np.arctan2(outputs[..., 1], outputs[..., 0])
+    if kind != "heading_and_turn":
+        return absolute
+    yaw = _yaw(yaw, absolute.shape)
+    return yaw + (1.0 - TURN_WEIGHT) * wrap_angle(absolute - yaw) + TURN_WEIGHT * outputs[..., 2]
+
+
+def decode_one(kind: str, outputs: np.ndarray, yaw: float | None = None) -> float:
+    """`decode` of one step's outputs (n_outputs,), as a Python float (the closed loop's
+    per-step path: for "heading_and_turn" in Python floats, a third of NumPy's cost)."""
+    if kind != "heading_and_turn":
+        return float(decode(kind, outputs))
+    if yaw is None:
+        _yaw(None, ())
+    absolute = float(np.arctan2(outputs[1], outputs[0]))
+    offset = wrap_angle_float(absolute - yaw)
+    return yaw + (1.0 - TURN_WEIGHT) * offset + TURN_WEIGHT * float(outputs[2])
+
+
+def _yaw(yaw: np.ndarray | float | None, shape: tuple[int, ...]) -> np.ndarray:
+    if yaw is None:
+        raise ValueError('a "heading_and_turn" target needs the robot\'s yaw at each step')
+    return np.broadcast_to(np.asarray(yaw, dtype=np.float64), shape)
