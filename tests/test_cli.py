@@ -100,7 +100,7 @@ def test_experiment_commands_keep_the_scripts_flags_and_defaults():
         50, 50_000, 7_000, 7_200
     )  # fmt: skip
     assert (one.config, one.seed, one.data, str(one.out), str(one.rrd)) == (
-        "uncued_physics", 0, None, "results/experiment1.json", "recordings/experiment1.rrd"
+        "uncued_blend", 0, None, "results/experiment1.json", "recordings/experiment1.rrd"
     )  # fmt: skip
     two = parser.parse_args(["experiment2"])
     assert (two.runs, two.closed_loop_steps, two.config) == (10, 7_000, "cued_physics")

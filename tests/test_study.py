@@ -47,6 +47,11 @@ def test_report_has_every_row_of_the_papers_table(tiny_study):
     e1, e2, a = report["experiment1"], report["experiment2"], report["analysis"]
     assert set(e1["open_loop"]) >= {"nrmse", "nrmse_std", "r2"}
     assert e1["closed_loop"]["runs"] == 1 and e1["closed_loop"]["steps"] == 1500
+    # Both rows of the uncued closed loop: the default training and the paper's.
+    e1_paper = report["experiment1_paper"]
+    assert e1_paper["closed_loop"]["runs"] == 1 and e1_paper["closed_loop"]["steps"] == 1500
+    assert e1["config"]["target"] == "heading_and_turn"
+    assert e1_paper["config"]["target"] == "heading"
     assert set(e2["sequences"]) == set(experiment2.DEFAULT_SEQUENCES)
     assert set(e2["uncued_control"]) == set(experiment2.DEFAULT_CONTROL_SEQUENCES)
     for table in (e2["sequences"], e2["uncued_control"]):

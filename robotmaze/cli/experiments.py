@@ -33,6 +33,7 @@ from robotmaze.experiments.summaries import format_value
 from robotmaze.files import check_outputs
 from robotmaze.learning.dataset import Dataset
 from robotmaze.recording import streams
+from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, PAPER_UNCUED_PRESET
 
 T = TypeVar("T")
 EXIT_RUNS_FAILED = 1  # Some runs raised; the others' results were written.
@@ -149,6 +150,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
         cued_data=Dataset.load(args.cued_data) if args.cued_data else None,
         uncued_config=args.uncued_config,
         cued_config=args.cued_config,
+        paper_config=args.paper_config,
         out=args.out,
         rrd=args.rrd,
         figures_dir=figures,
@@ -173,7 +175,10 @@ def _add_experiment1(sub: Any) -> None:
     )
     add_run_arguments(p, runs=50, closed_loop_steps=7_000)
     add_esn_arguments(
-        p, config="uncued_physics", config_help="ESN preset or TOML file (default: tuned)"
+        p,
+        config=DEFAULT_UNCUED_PRESET,
+        config_help=f"ESN preset or TOML file (default: {DEFAULT_UNCUED_PRESET}; the paper's "
+        f"plain cloning: {PAPER_UNCUED_PRESET})",
     )
     p.add_argument("--data", type=Path, help="use this dataset instead of generating one")
     add_output_arguments(p, "experiment1")
@@ -221,7 +226,7 @@ def _add_robustness(sub: Any) -> None:
     p.add_argument("--perturb", nargs="*", default=list(robustness_report.DEFAULT_PERTURBATIONS))
     p.add_argument("--sweep", default=robustness_report.DEFAULT_SWEEP)
     add_run_arguments(p, runs=2, closed_loop_steps=4_000, runs_help="ESN seeds per condition")
-    p.add_argument("--config", default="uncued_physics")
+    p.add_argument("--config", default=DEFAULT_UNCUED_PRESET, help="uncued ESN preset or TOML")
     p.add_argument("--cued-config", default="cued_physics")
     p.add_argument(
         "--cued-sequence", default="AABB", help="what the cued ESNs are asked for ('' : skip)"
@@ -254,8 +259,16 @@ def _add_study(sub: Any) -> None:
     )
     p.add_argument("--data", help="uncued tutor dataset .npz to use instead of generating")
     p.add_argument("--cued-data", help="cued tutor dataset .npz to use instead of generating")
-    p.add_argument("--uncued-config", default="uncued_physics", help="uncued ESN preset or TOML")
+    p.add_argument(
+        "--uncued-config", default=DEFAULT_UNCUED_PRESET, help="uncued ESN preset or TOML"
+    )
     p.add_argument("--cued-config", default="cued_physics", help="cued ESN preset or TOML")
+    p.add_argument(
+        "--paper-config",
+        default=PAPER_UNCUED_PRESET,
+        help="uncued ESN preset or TOML of the report's second closed-loop row, the paper's "
+        f"training (default: {PAPER_UNCUED_PRESET})",
+    )
     p.add_argument("--steps", type=steps, help="override: tutor dataset length")
     p.add_argument("--runs", type=positive_int, help="override: uncued ESN runs")
     p.add_argument("--cued-runs", type=positive_int, help="override: cued ESN runs")

@@ -27,7 +27,7 @@ from robotmaze.files import check_outputs, write_json
 from robotmaze.learning import dataset, training
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording import streams
-from robotmaze.reservoir.config import TRAINING_METHODS
+from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, TRAINING_METHODS
 from robotmaze.world.itinerary import resolve_sequence
 from robotmaze.world.robot import check_robot, resolve
 from robotmaze.world.task import load
@@ -273,11 +273,12 @@ def _add_train(sub: Any) -> None:
     p.add_argument("--data", required=True, help="dataset .npz from `robotmaze generate`")
     p.add_argument(
         "--config",
-        default="uncued_physics",
-        help="preset (uncued_physics: tuned for the physical maze, the default; cued_physics: "
-        "its cued twin for experiment 2; uncued_dagger: leak 0.1, (cos, sin) target and "
-        "on-policy training (issue 12); uncued, cued: the paper's table; uncued_code: the "
-        "authors' code) or a TOML file",
+        default=DEFAULT_UNCUED_PRESET,
+        help="preset (uncued_blend, the default: leak 0.1 and the heading_and_turn target, "
+        "the physical maze's best (issue 12); uncued_physics: the paper's plain cloning of "
+        "the unwrapped heading, tuned for physics; cued_physics: its cued twin for "
+        "experiment 2; uncued_dagger: leak 0.1, (cos, sin) target and on-policy training; "
+        "uncued, cued: the paper's table; uncued_code: the authors' code) or a TOML file",
     )
     p.add_argument("--seed", type=seed, default=0, help="decides every reservoir matrix")
     p.add_argument(

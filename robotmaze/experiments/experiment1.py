@@ -37,7 +37,8 @@ from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.training import train
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording.streams import Live
-from robotmaze.reservoir.config import EsnConfig, load_config
+from robotmaze.reservoir import targets
+from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, EsnConfig, load_config
 from robotmaze.world.maze import MazeLayout
 from robotmaze.world.task import load
 from robotmaze.world.trajectory import Trajectory
@@ -224,6 +225,7 @@ def summarize(
     return {
         "open_loop": {
             **{key: mean_var(r.open_loop[key] for r in runs) for key in OPEN_LOOP_KEYS},
+            "measured_on": targets.MEASURED_ON[config.target],
             "paper": paper.UNCUED_OPEN_LOOP.to_dict(),
         },
         "closed_loop": {
@@ -281,7 +283,7 @@ def experiment(
     closed_loop_steps: int,
     workers: int,
     scheduler: str | None = None,
-    config: str = "uncued_physics",
+    config: str = DEFAULT_UNCUED_PRESET,
     robot: str | None = None,
     seed: int = 0,
     data: str | os.PathLike | None = None,

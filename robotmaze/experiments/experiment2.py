@@ -41,7 +41,8 @@ from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.training import train
 from robotmaze.recording.streams import Live
-from robotmaze.reservoir.config import EsnConfig, load_config
+from robotmaze.reservoir import targets
+from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, EsnConfig, load_config
 from robotmaze.world.itinerary import NUM_CUES, RANDOM
 from robotmaze.world.robot import NUM_RANGEFINDERS
 from robotmaze.world.task import load
@@ -50,7 +51,7 @@ from robotmaze.world.trajectory import Trajectory
 DEFAULT_SEQUENCES = (*paper.SEQUENCES, RANDOM)
 DEFAULT_CONTROL_SEQUENCES = ("AABB", RANDOM)
 CUED_CONFIG = "cued_physics"
-UNCUED_CONFIG = "uncued_physics"
+UNCUED_CONFIG = DEFAULT_UNCUED_PRESET  # The uncued control's ESN.
 OPEN_LOOP_KEYS = ("nrmse", "nrmse_std", "r2", "heading_rmse_rad")
 
 
@@ -213,9 +214,7 @@ def summarize(
     return {
         "open_loop": {
             **{key: mean_var(r.open_loop[key] for r in runs) for key in OPEN_LOOP_KEYS},
-            "measured_on": "the readout's outputs: (cos, sin) of the heading"
-            if config.target == "heading_vector"
-            else "the unwrapped heading",
+            "measured_on": targets.MEASURED_ON[config.target],
             "paper": paper.CUED_OPEN_LOOP.to_dict(),
         },
         "sequences": sequence_table([r.cued for r in runs]),

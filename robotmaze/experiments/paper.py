@@ -82,6 +82,11 @@ ROWS = {
         "alternates L/R at the stem, no collision, a decision about every "
         f"{STEPS_BETWEEN_DECISIONS} steps",
     ),
+    "closed_loop_uncued_paper": Row(
+        "closed loop without cues, the paper's training (plain cloning of the unwrapped heading)",
+        "alternates L/R at the stem, no collision, a decision about every "
+        f"{STEPS_BETWEEN_DECISIONS} steps",
+    ),
     "decoding_states": Row(
         "next decision decoded from reservoir states",
         f"SVM {DECODING['svm_states']}, KNN {DECODING['knn_states']}",

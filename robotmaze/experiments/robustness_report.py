@@ -21,7 +21,7 @@ from robotmaze.experiments.robustness import KINDS, ConditionResult
 from robotmaze.files import atomic_path, write_json, write_text
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording.streams import Live
-from robotmaze.reservoir.config import load_config
+from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, load_config
 from robotmaze.world import variations
 from robotmaze.world.itinerary import parse_sequence
 from robotmaze.world.robot import check_robot, shipped_robots
@@ -45,7 +45,7 @@ def experiment(
     runs: int = 2,
     steps: int = 50_000,
     closed_loop_steps: int = 4_000,
-    config: str = "uncued_physics",
+    config: str = DEFAULT_UNCUED_PRESET,
     cued_config: str = "cued_physics",
     cued_sequence: str = "AABB",
     workers: int = 1,

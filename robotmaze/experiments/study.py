@@ -4,8 +4,10 @@
 
 1. the tutor datasets: the plain alternation (experiment 1) and the cued one, whose tutor
    walls force a random sequence while the cue of the next loop is lit (experiment 2);
-2. experiment 1 (`experiment1.run`): uncued ESNs (`uncued_physics`), open loop and closed
-   loop, each also asked for the sequences of the negative control (it cannot see the cues);
+2. experiment 1 (`experiment1.run`): uncued ESNs (the default `uncued_blend`), open loop
+   and closed loop, each also asked for the sequences of the negative control (it cannot
+   see the cues); and as many trained by the paper's method (`uncued_physics`, plain
+   cloning of the unwrapped heading: closed loop only), so the report has both rows;
 3. the reservoir analysis of the best uncued run: PCA and decoding of the next decision;
 4. experiment 2 (`experiment2.run`): cued ESNs (`cued_physics`) on the requested sequences;
 
@@ -41,7 +43,7 @@ from robotmaze.experiments.study_recording import write_recording
 from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
 from robotmaze.recording.streams import Live
-from robotmaze.reservoir.config import EsnConfig, load_config
+from robotmaze.reservoir.config import PAPER_UNCUED_PRESET, EsnConfig, load_config
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -80,10 +82,14 @@ SEQUENCES = experiment2.DEFAULT_SEQUENCES
 CONTROL_SEQUENCES = experiment2.DEFAULT_CONTROL_SEQUENCES
 
 
-def _configs(uncued_config: str, cued_config: str) -> dict[str, EsnConfig]:
-    configs = {"uncued": load_config(uncued_config), "cued": load_config(cued_config)}
-    if configs["uncued"].cued or not configs["cued"].cued:
-        raise UsageError("the study needs an uncued config with 8 inputs and a cued one with 10")
+def _configs(uncued_config: str, cued_config: str, paper_config: str) -> dict[str, EsnConfig]:
+    configs = {
+        "uncued": load_config(uncued_config),
+        "cued": load_config(cued_config),
+        "paper": load_config(paper_config),
+    }
+    if configs["uncued"].cued or configs["paper"].cued or not configs["cued"].cued:
+        raise UsageError("the study needs uncued configs with 8 inputs and a cued one with 10")
     return configs
 
 
@@ -99,11 +105,15 @@ def _datasets(
     say: Callable[[str], None],
 ) -> dict[str, Dataset]:
     """The uncued and cued tutor datasets: those `given`, the others generated."""
-    for kind, config in configs.items():
-        if size.steps <= config.train_steps and given[kind] is None:
+    needed = {  # Training steps of each dataset's configs (the paper's row uses the uncued).
+        "uncued": max(configs["uncued"].train_steps, configs["paper"].train_steps),
+        "cued": configs["cued"].train_steps,
+    }
+    for kind, train_steps in needed.items():
+        if size.steps <= train_steps and given[kind] is None:
             raise UsageError(
                 f"{size.steps} tutor steps leave nothing to test after the {kind} config's "
-                f"{config.train_steps} training steps: use more steps"
+                f"{train_steps} training steps: use more steps"
             )
     sequences = {"uncued": "RL", "cued": training_sequence(seed)}
     wanted = [kind for kind in ("uncued", "cued") if given[kind] is None]
@@ -120,10 +130,10 @@ def _datasets(
         )
         data.update(zip(wanted, made, strict=True))
     for kind, found in data.items():
-        if found.steps <= configs[kind].train_steps:
+        if found.steps <= needed[kind]:
             raise UsageError(
                 f"the {kind} dataset has {found.steps} steps, no more than the "
-                f"{configs[kind].train_steps} training steps: nothing is left to test"
+                f"{needed[kind]} training steps: nothing is left to test"
             )
     return data
 
@@ -186,6 +196,22 @@ def _experiment1(
     return uncued, found, _named(failed, "experiment 1")
 
 
+def _paper_method(
+    size: StudySize, config: EsnConfig, data: Dataset, clock: _Progress, **common: Any
+) -> tuple[list[experiment1.RunResult], list[jobs.Failure]]:
+    """Experiment 1's closed loop with the paper's training, for the report's second row."""
+    clock.say(f"experiment 1, the paper's training: {size.uncued_runs} uncued ESN(s)")
+    runs, failed = jobs.completed_runs(
+        functools.partial(experiment1.run, data, config),
+        runs=size.uncued_runs,
+        control_sequences=(),
+        description="uncued ESNs, paper's training",
+        **common,
+    )
+    clock.done("experiment1_paper_s")
+    return runs, _named(failed, "experiment 1 (paper's training)")
+
+
 def _named(failures: Sequence[jobs.Failure], part: str) -> list[jobs.Failure]:
     """The failures with the part of the study in their label ("experiment 1, seed 3")."""
     return [dataclasses.replace(f, label=f"{part}, {f.label}") for f in failures]
@@ -221,6 +247,7 @@ def run(
     cued_data: Dataset | None = None,
     uncued_config: str = experiment2.UNCUED_CONFIG,
     cued_config: str = experiment2.CUED_CONFIG,
+    paper_config: str = PAPER_UNCUED_PRESET,
     out: str | os.PathLike = "results/study.json",
     rrd: str | os.PathLike = "recordings/study.rrd",
     figures_dir: str | os.PathLike = "results/study",
@@ -228,6 +255,9 @@ def run(
     live: Live | None = None,
 ) -> dict[str, Any]:
     """Runs the study and writes its report, figures and recording; returns the report.
+
+    `paper_config` trains the paper's row of the uncued closed loop (as many ESNs as
+    `uncued_config`, on the same data, closed loop only).
 
     `data` and `cued_data` replace the generated tutor datasets (for example files made
     once with `robotmaze generate`).
@@ -239,7 +269,7 @@ def run(
       FailedRunsError: naming the seeds that raised, once the report of the others is
         written (with `failed_runs`).
     """
-    configs = _configs(uncued_config, cued_config)
+    configs = _configs(uncued_config, cued_config, paper_config)
     clock = _Progress(progress)
     datasets = _datasets(
         size,
@@ -263,9 +293,13 @@ def run(
     uncued, found, failed = _experiment1(
         size, configs["uncued"], datasets["uncued"], figures_dir, clock, **common
     )
+    paper_runs, failed_paper = _paper_method(
+        size, configs["paper"], datasets["uncued"], clock, **common
+    )
     cued, failed_cued = _experiment2(size, configs["cued"], datasets["cued"], clock, **common)
 
-    report = _report(size, seed, uncued, cued, found.results, datasets, configs)
+    report = _report(size, seed, uncued, cued, found.results, datasets, configs, paper_runs)
+    failed = failed + failed_paper
     jobs.mark_failures(report, failed + failed_cued)
     clock.done("total_s", since_start=True)
     report["timings"] = clock.timings
@@ -313,11 +347,16 @@ def _report(
     found: dict[str, Any],
     datasets: dict[str, Dataset],
     configs: dict[str, EsnConfig],
+    paper_runs: Sequence[experiment1.RunResult],
 ) -> dict[str, Any]:
-    """The report: experiment 1, the analysis, experiment 2, and the rows against the paper."""
+    """The report: experiment 1 (and its closed loop with the paper's training), the
+    analysis, experiment 2, and the rows against the paper."""
     exp1 = experiment1.summarize(uncued, configs["uncued"], datasets["uncued"], {})
     exp1.pop("timings")
     exp1["closed_loop"]["median_steps_between_decisions"] = _median_gap(uncued)
+    exp1_paper = experiment1.summarize(paper_runs, configs["paper"], datasets["uncued"], {})
+    exp1_paper.pop("timings")
+    exp1_paper["closed_loop"]["median_steps_between_decisions"] = _median_gap(paper_runs)
     exp2 = experiment2.summarize(
         cued, configs["cued"], datasets["cued"], datasets["uncued"], {"workers": 0}
     )
@@ -328,6 +367,7 @@ def _report(
         "size": dataclasses.asdict(size),
         "seed": seed,
         "experiment1": exp1,
+        "experiment1_paper": exp1_paper,
         "analysis": {
             "seed": experiment1.best(uncued).seed,
             "steps": found["steps"],

@@ -24,6 +24,11 @@ def rows(report: dict[str, Any]) -> list[dict[str, str]]:
         "open_loop_uncued": _open_loop_uncued(e1),
         "open_loop_cued": _open_loop_cued(e2),
         "closed_loop_uncued": _closed_loop_uncued(e1),
+        **(
+            {"closed_loop_uncued_paper": _closed_loop_uncued(report["experiment1_paper"])}
+            if "experiment1_paper" in report
+            else {}
+        ),
         "decoding_states": _decoding_states(a),
         "decoding_sensors": _decoding_sensors(a),
         "pca": _pca(a),
@@ -53,9 +58,14 @@ def _open_loop_uncued(e1: dict[str, Any]) -> tuple[str, str]:
     ol = e1["open_loop"]
     return (
         f"{_fit(ol, e1['closed_loop']['runs'])}; NRMSE/std {ol['nrmse_std']['mean']:.4f}",
-        "NRMSE is RMSE / (max - min) as in the reference code. Another ESN: "
-        "`uncued_physics` (the authors' code values, 1400 units, 45,000 training steps). "
-        "The paper's table fits worse on physics data and does not close the loop "
+        "NRMSE is RMSE / (max - min) as in the reference code, measured on "
+        f"{ol.get('measured_on', 'the unwrapped heading')}"
+        + (
+            "; with the turn among the outputs the numbers do not compare with the paper's. "
+            if "turn" in ol.get("measured_on", "")
+            else ". "
+        )
+        + "The paper's table fits worse on physics data and does not close the loop "
         "(README, experiment 1).",
     )
 

@@ -38,6 +38,11 @@ PRESET_NAMES = (
     "uncued_dagger",
     "uncued_blend",
 )
+# The uncued ESN of `robotmaze train` and of the experiments: `uncued_blend`, the best
+# measured in issue 12 (results/closed_loop_training.md). The paper's method, plain cloning of
+# the unwrapped heading at leak 0.04, is `PAPER_UNCUED_PRESET`, one `--config` away.
+DEFAULT_UNCUED_PRESET = "uncued_blend"
+PAPER_UNCUED_PRESET = "uncued_physics"
 # How the readout is trained (`robotmaze.learning.training`): "plain", ridge on the tutor
 # data alone (the paper's cloning), or "dagger", then on-policy rounds on the ESN's own
 # closed loop labelled by the tutor (`robotmaze.learning.on_policy`).

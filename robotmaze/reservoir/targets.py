@@ -33,6 +33,12 @@ from robotmaze.world.geometry import wrap_angle, wrap_angle_float
 
 TARGETS = ("heading", "heading_vector", "heading_and_turn")
 _OUTPUTS = {"heading": 1, "heading_vector": 2, "heading_and_turn": 3}
+#: What open-loop scores of each target are computed on (the readout's outputs).
+MEASURED_ON = {
+    "heading": "the unwrapped heading",
+    "heading_vector": "the readout's outputs: (cos, sin) of the heading",
+    "heading_and_turn": "the readout's outputs: (cos, sin) of the heading and the turn",
+}
 TURN_WEIGHT = 0.5  # Of the turn readout in a "heading_and_turn" command (0.5: a plain mean).
 
 
