@@ -42,7 +42,7 @@ from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.training import train
 from robotmaze.recording.streams import Live
 from robotmaze.reservoir import targets
-from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, EsnConfig, load_config
+from robotmaze.reservoir.config import PAPER_UNCUED_PRESET, EsnConfig, load_config
 from robotmaze.world.itinerary import NUM_CUES, RANDOM
 from robotmaze.world.robot import NUM_RANGEFINDERS
 from robotmaze.world.task import load
@@ -51,7 +51,10 @@ from robotmaze.world.trajectory import Trajectory
 DEFAULT_SEQUENCES = (*paper.SEQUENCES, RANDOM)
 DEFAULT_CONTROL_SEQUENCES = ("AABB", RANDOM)
 CUED_CONFIG = "cued_physics"
-UNCUED_CONFIG = DEFAULT_UNCUED_PRESET  # The uncued control's ESN.
+# The uncued control's ESN: the paper's training (it cannot see the cues whatever its
+# training; `results/experiment2.json` was measured with it). The study's control is driven
+# by experiment 1's ESNs instead.
+UNCUED_CONFIG = PAPER_UNCUED_PRESET
 OPEN_LOOP_KEYS = ("nrmse", "nrmse_std", "r2", "heading_rmse_rad")
 
 

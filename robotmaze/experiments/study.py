@@ -43,7 +43,12 @@ from robotmaze.experiments.study_recording import write_recording
 from robotmaze.files import write_json, write_text
 from robotmaze.learning.dataset import Dataset
 from robotmaze.recording.streams import Live
-from robotmaze.reservoir.config import PAPER_UNCUED_PRESET, EsnConfig, load_config
+from robotmaze.reservoir.config import (
+    DEFAULT_UNCUED_PRESET,
+    PAPER_UNCUED_PRESET,
+    EsnConfig,
+    load_config,
+)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -245,7 +250,7 @@ def run(
     robot: str | None = None,
     data: Dataset | None = None,
     cued_data: Dataset | None = None,
-    uncued_config: str = experiment2.UNCUED_CONFIG,
+    uncued_config: str = DEFAULT_UNCUED_PRESET,
     cued_config: str = experiment2.CUED_CONFIG,
     paper_config: str = PAPER_UNCUED_PRESET,
     out: str | os.PathLike = "results/study.json",
