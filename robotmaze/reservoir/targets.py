@@ -1,6 +1,6 @@
 """What the ESN's readout learns to output, and how a heading is read back from it.
 
-Two encodings of the tutor's heading command:
+Three encodings of the tutor's heading command:
 
 - "heading": the unwrapped heading itself, one output (the paper's target). Its level
   carries the last loop: in the stem it is about 0 after one loop and about -2 pi after
@@ -16,7 +16,7 @@ Two encodings of the tutor's heading command:
   (cos, sin) of the heading, and the turn, the heading relative to the robot's own
   heading (its yaw, which the drive reads anyway). The command is
   yaw + (1 - TURN_WEIGHT) wrap(atan2(sin, cos) - yaw) + TURN_WEIGHT turn.
-  The two fail differently (issue 12, measured in results/closed_loop_training.md): the
+  The two fail differently (issue 12; README, "Why the implicit memory broke"): the
   absolute heading carries which loop comes next but reacts late to the walls (the
   missed turns into the stem at the left intersection, a robot steering into the outer
   wall), since turning away from a wall is a rotation of (cos, sin) that depends on the
@@ -45,11 +45,6 @@ TURN_WEIGHT = 0.5  # Of the turn readout in a "heading_and_turn" command (0.5: a
 def n_outputs(kind: str) -> int:
     """How many readout outputs the encoding `kind` has."""
     return _OUTPUTS[kind]
-
-
-def needs_yaw(kind: str) -> bool:
-    """Whether encoding and decoding `kind` take the robot's yaw."""
-    return kind == "heading_and_turn"
 
 
 def encode(kind: str, heading: np.ndarray, yaw: np.ndarray | None = None) -> np.ndarray:
