@@ -234,20 +234,22 @@ def markdown(results: dict[str, Any], command: str = "") -> str:
         lines += [f"Command: `{command}`", ""]
     first = next(iter(results["methods"].values()))
     short, long = first["alternates"]["steps"], first["alternates_long"]["steps"]
+    keys = ("alternates",) if short == long else ("alternates", "alternates_long")
+    lengths = [f"alternates {short} steps (95% Wilson)"]
+    if len(keys) == 2:
+        lengths.append(f"{long} steps (95% Wilson)")
     lines += [
-        f"| method | preset | alternates {short} steps (95% Wilson) | {long} steps (95% Wilson) "
-        "| training time [s] |",
-        "|---|---|---|---|---|",
+        f"| method | preset | {' | '.join(lengths)} | training time [s] |",
+        "|---" * (3 + len(keys)) + "|",
     ]
     for method, entry in results["methods"].items():
         cells = []
-        for key in ("alternates", "alternates_long"):
+        for key in keys:
             e = entry[key]
             low, high = e["wilson_95"]
             cells.append(f"{e['k']}/{e['n']} [{low:.2f}, {high:.2f}]")
         lines.append(
-            f"| {method} | {entry['preset']} | {cells[0]} | {cells[1]} "
-            f"| {entry['train_seconds']:.0f} |"
+            f"| {method} | {entry['preset']} | {' | '.join(cells)} | {entry['train_seconds']:.0f} |"
         )
     costs = [
         f"{method} {entry['cost_vs_plain']:.2f}x"
