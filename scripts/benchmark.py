@@ -12,6 +12,8 @@ Rows (microseconds per control step unless said otherwise; target = the issue's 
                ridge sums F^T F, F^T y and one symmetric solve [CPU s: a long
                run's wall time on a shared machine is mostly the others'; wall
                times are kept too]                                             (<= 1.1x)
+  training     `training.train` with the default uncued preset (`uncued_blend`) vs plain
+               cloning (`uncued_physics`) on the same tutor dataset [CPU s]    (<= 3x)
   recording    writing a `--recording-steps` tutor rollout's .rrd, as a fraction of the
                rollout (`robotmaze.recording.cost`: 2D, and 3D scene with its
                recorder; `robotmaze rollout`'s default length)                  (<= 5%)
@@ -41,14 +43,15 @@ import robotmaze
 from robotmaze.control.esn_policy import EsnPolicy
 from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.files import write_json
+from robotmaze.learning import dataset, training
 from robotmaze.recording import cost
-from robotmaze.reservoir.config import load_config
+from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, PAPER_UNCUED_PRESET, load_config
 from robotmaze.reservoir.network import Esn
 from robotmaze.reservoir.update import DTYPES
 from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S
 
 SUBSTEPS = round(CONTROL_TIMESTEP_S / PHYSICS_TIMESTEP_S)
-TARGETS = {"physics": 1.2, "closed_loop": 1.15, "fit": 1.1, "recording": 0.05}
+TARGETS = {"physics": 1.2, "closed_loop": 1.15, "fit": 1.1, "training": 3.0, "recording": 0.05}
 PRESET = "uncued_physics"
 
 
@@ -202,6 +205,21 @@ def fit_row(fit_steps: int, repeats: int, dtype: str) -> dict[str, float]:
             "steps": fit_steps}  # fmt: skip
 
 
+def training_row(fit_steps: int) -> dict[str, float]:
+    """Training by the default uncued preset against plain cloning, on one tutor dataset of
+    `fit_steps` + 5000 steps (both presets' `train_steps` set to `fit_steps`) [CPU s]."""
+    data, _ = dataset.generate(steps=fit_steps + 5000, seed=0, progress=False)
+    seconds = {}
+    for name in (DEFAULT_UNCUED_PRESET, PAPER_UNCUED_PRESET):
+        config = dataclasses.replace(load_config(name), train_steps=fit_steps)
+        start = time.process_time()
+        training.train(data, config, 0)
+        seconds[name] = time.process_time() - start
+    ours, plain = seconds[DEFAULT_UNCUED_PRESET], seconds[PAPER_UNCUED_PRESET]
+    return {"ours_s": ours, "floor_s": plain, "ratio": ours / plain,
+            "preset": DEFAULT_UNCUED_PRESET, "plain_preset": PAPER_UNCUED_PRESET}  # fmt: skip
+
+
 def recording_row(steps: int) -> dict[str, float]:
     """`robotmaze.recording.cost.measure`: the 3D fraction is the ratio (the larger)."""
     measured = cost.measure(steps)
@@ -234,6 +252,7 @@ def main() -> int:
         single = closed_loop_rows(args.steps, args.passes, "float32")
         single["fit"] = fit_row(args.fit_steps, args.fit_repeats, "float32")
         rows.update({f"{name}_float32": row for name, row in single.items()})
+    rows["training"] = training_row(args.fit_steps)
     rows["recording"] = recording_row(args.recording_steps)
     for name, row in rows.items():
         row["target"] = TARGETS.get(name.removesuffix("_float32"))
