@@ -26,7 +26,7 @@ def test_metrics_use_both_nrmse_conventions():
 def test_targets_encode_and_decode_modulo_whole_turns():
     heading = np.array([0.3, -2.0, 3.0, 7.0])
     for kind in targets.TARGETS:
-        encoded = targets.encode(kind, heading)
+        encoded = targets.encode(kind, heading, yaw=heading - 0.1)  # The blend needs a yaw.
         assert encoded.shape == (4, targets.n_outputs(kind))
     wrapped = targets.decode("heading_vector", targets.encode("heading_vector", heading))
     assert np.allclose(np.angle(np.exp(1j * (wrapped - heading))), 0.0)
