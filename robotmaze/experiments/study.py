@@ -311,7 +311,7 @@ def run(
     clock.say("writing the report and the recording")
     _write(report, found, uncued, cued, datasets["uncued"], out, rrd, live)
     clock.say(f"done: {out}, {Path(out).with_suffix('.md')}, {rrd}")
-    jobs.raise_failures(failed + failed_cued, size.uncued_runs + size.cued_runs, str(out))
+    jobs.raise_failures(failed + failed_cued, 2 * size.uncued_runs + size.cued_runs, str(out))
     return report
 
 
