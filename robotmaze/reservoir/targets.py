@@ -39,6 +39,7 @@ MEASURED_ON = {
     "heading_vector": "the readout's outputs: (cos, sin) of the heading",
     "heading_and_turn": "the readout's outputs: (cos, sin) of the heading and the turn",
 }
+_MISSING_YAW = 'a "heading_and_turn" target needs the robot\'s yaw at each step'
 TURN_WEIGHT = 0.5  # Of the turn readout in a "heading_and_turn" command (0.5: a plain mean).
 
 
@@ -83,7 +84,7 @@ def decode_one(kind: str, outputs: np.ndarray, yaw: float | None = None) -> floa
     if kind != "heading_and_turn":
         return float(decode(kind, outputs))
     if yaw is None:
-        _yaw(None, ())
+        raise ValueError(_MISSING_YAW)
     absolute = float(np.arctan2(outputs[1], outputs[0]))
     offset = wrap_angle_float(absolute - yaw)
     return yaw + (1.0 - TURN_WEIGHT) * offset + TURN_WEIGHT * float(outputs[2])
@@ -91,5 +92,5 @@ def decode_one(kind: str, outputs: np.ndarray, yaw: float | None = None) -> floa
 
 def _yaw(yaw: np.ndarray | float | None, shape: tuple[int, ...]) -> np.ndarray:
     if yaw is None:
-        raise ValueError('a "heading_and_turn" target needs the robot\'s yaw at each step')
+        raise ValueError(_MISSING_YAW)
     return np.broadcast_to(np.asarray(yaw, dtype=np.float64), shape)
