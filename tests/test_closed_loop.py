@@ -47,3 +47,24 @@ def test_a_closed_loop_whose_physics_blows_up_is_a_failed_run():
     followed, _ = closed_loop.follow(model, None, ["RL", "random"], 0, 50, perturb=blown)
     assert [s["follows"] for s in followed.values()] == [False, False]
     json.dumps(followed, allow_nan=False)
+
+
+def test_an_uncued_esn_drives_the_same_rollout_whatever_is_requested(physics_model_path):
+    """`follow` drives an ESN that takes no cues once and scores that rollout against each
+    sequence: driving it separately for each request gives the same steps and summaries."""
+    model = Esn.load(physics_model_path)
+    start = model.metadata["extra"]["closed_loop_start"]
+    names, seed, steps = ["RL", "AABB", "random"], 3, 1_200
+    checkpoint = model.checkpoint()
+    followed, kept = closed_loop.follow(model, start, names, seed, steps, keep=True)
+    for name in names:
+        model.restore(checkpoint)
+        sequence = closed_loop.requested_sequence(name, seed)
+        alone, log = closed_loop.drive(model, start, steps, seed=seed, sequence=sequence)
+        np.testing.assert_array_equal(kept[f"/{name}"].pose, log.pose)
+        np.testing.assert_array_equal(
+            kept[f"/{name}"].series["requested"], closed_loop.requested_series(log, sequence)
+        )
+        assert {k: v for k, v in followed[name].items() if k != "follows"} == alone
+    assert len(followed["RL"]["decisions_taken"]) >= 2
+    assert followed["RL"]["sequence_accuracy"] != followed["AABB"]["sequence_accuracy"]

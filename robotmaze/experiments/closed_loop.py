@@ -3,10 +3,17 @@
 `drive` runs one closed loop (no tutor walls) from where training ended; `follow` asks one
 model for several sequences, each from the same checkpoint. Experiment 1, experiment 2, the
 robustness table and the study all drive through these two functions.
+
+A requested sequence reaches the robot only through the cues. An ESN that takes no cues
+(experiments 1 and 2's negative control) therefore drives the same rollout whatever is
+asked of it, step for step (tests/test_closed_loop.py), and only the scoring differs: `follow`
+drives such a model once and scores that rollout against every sequence (`rescored`),
+which removed two of the three closed loops of every uncued run of the study.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -16,7 +23,14 @@ from robotmaze.control import body_poses, rollout
 from robotmaze.control.esn_policy import esn_closed_loop
 from robotmaze.experiments.summaries import follows
 from robotmaze.reservoir.network import Esn
-from robotmaze.world.itinerary import LEFT, RANDOM, parse_sequence, random_sequence
+from robotmaze.world.itinerary import (
+    LEFT,
+    RANDOM,
+    parse_sequence,
+    random_sequence,
+    requested_letters,
+    sequence_accuracy,
+)
 from robotmaze.world.trajectory import Trajectory
 
 # SeedSequence stream keys: the training sequence and the test sequences come from
@@ -85,6 +99,20 @@ def drive(
     return summary, log
 
 
+def rescored(summary: dict[str, Any], sequence: str) -> dict[str, Any]:
+    """A closed loop's summary (`drive`) scored against another requested `sequence`
+    (parsed letters): its `sequence`, `requested` and `sequence_accuracy` replaced. Only
+    right for a model that takes no cues, which the request does not reach."""
+    taken = summary["decisions_taken"]
+    requested = requested_letters(sequence, len(taken))
+    return {
+        **summary,
+        "sequence": sequence,
+        "requested": requested,
+        "sequence_accuracy": sequence_accuracy(requested, taken),
+    }
+
+
 def follow(
     model: Esn,
     start: Sequence[float],
@@ -96,9 +124,14 @@ def follow(
     perturb: str | None = None,
     keep: bool = False,
     prefix: str = "",
+    driven: tuple[dict[str, Any], Trajectory] | None = None,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, Trajectory]]:
     """Drives `model` once per requested sequence, each from the same checkpoint
     (independent runs), and puts it back there.
+
+    A model that takes no cues drives one rollout for all of them (module docstring), or
+    none when `driven` is the summary and rollout of a `drive` of it from `start` with
+    `seed` and these `steps`, `robot` and `perturb` (experiment 1's own closed loop).
 
     Returns:
       name -> the closed loop's summary (with "follows", see `summaries.follows`), and with
@@ -107,15 +140,20 @@ def follow(
     checkpoint = model.checkpoint()
     summaries, trajectories = {}, {}
     for name in names:
-        model.restore(checkpoint)
         sequence = requested_sequence(name, seed)
-        summary, log = drive(
-            model, start, steps, robot=robot, perturb=perturb, seed=seed, sequence=sequence
-        )
+        if model.config.cued or driven is None:
+            model.restore(checkpoint)
+            summary, log = drive(
+                model, start, steps, robot=robot, perturb=perturb, seed=seed, sequence=sequence
+            )
+            if not model.config.cued:
+                driven = summary, log
+        else:
+            summary, log = rescored(driven[0], sequence), driven[1]
         summary["follows"] = follows(summary)
         summaries[name] = summary
         if keep:
-            log.series["requested"] = requested_series(log, sequence)
-            trajectories[f"{prefix}/{name}"] = log
+            series = {**log.series, "requested": requested_series(log, sequence)}
+            trajectories[f"{prefix}/{name}"] = dataclasses.replace(log, series=series)
     model.restore(checkpoint)
     return summaries, trajectories

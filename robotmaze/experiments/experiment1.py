@@ -99,7 +99,8 @@ def run_seed(
     save_model: bool = False,
 ) -> RunResult:
     """Trains one ESN and drives with it, then (from the same start) asks it for each of
-    `control_sequences`. With `keep`, the rollouts and predictions stay; with `save_model`,
+    `control_sequences` (an ESN that takes no cues: that same closed loop, scored against
+    each, `closed_loop.follow`). With `keep`, the rollouts and predictions stay; with `save_model`,
     the result holds the ESN's model file bytes."""
     started = time.perf_counter()
     model, result = train(data, config, seed)
@@ -125,6 +126,7 @@ def run_seed(
         perturb=perturb,
         keep=keep,
         prefix="uncued",
+        driven=(summary, log),
     )
     return RunResult(
         seed=seed,

@@ -85,6 +85,11 @@ def resolve_sequence(sequence: str, seed: int) -> str:
     return parse_sequence(sequence)
 
 
+def requested_letters(sequence: str, count: int) -> str:
+    """The letters a (parsed) sequence requests at its first `count` decisions."""
+    return "".join(sequence[i % len(sequence)] for i in range(count))
+
+
 def sequence_accuracy(requested: str, decided: str) -> float | None:
     """Fraction of decisions equal to the letter requested at that decision (None if none)."""
     if not decided:
@@ -142,7 +147,7 @@ class Itinerary:
 
     def requested_letters(self, count: int) -> str:
         """The letters requested at the first `count` decisions."""
-        return "".join(self.sequence[i % len(self.sequence)] for i in range(count))
+        return requested_letters(self.sequence, count)
 
     @property
     def tutor_walls(self) -> np.ndarray:

@@ -93,11 +93,10 @@ class Physics(mjcf.Physics):
         walls, robot = np.flatnonzero(wiring.wall_geom), np.flatnonzero(wiring.robot_geom)
         pairs = [(int(w), int(r)) for w in walls for r in robot]
         self._wall_robot = frozenset(pairs + [(r, w) for w, r in pairs])
-        # The rangefinders' sensordata, a view when they are consecutive (they are in the
-        # shipped robots), else read by index.
-        adr = wiring.sensor_adr
-        consecutive = len(adr) > 0 and np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr)))
-        self._ranges_raw = data.sensordata[adr[0] : adr[0] + len(adr)] if consecutive else None
+        # The rangefinders' sensordata and the wheels' qvel, views when their addresses are
+        # consecutive (they are in the shipped robots), else read by index.
+        self._ranges_raw = _consecutive_view(data.sensordata, wiring.sensor_adr)
+        self._wheel_qvel = _consecutive_view(data.qvel, wiring.wheel_qvel)
 
     def step(self, nstep: int = 1) -> None:
         """dm_control's legacy step, the same MuJoCo calls in the same order (mj_step2, then
@@ -108,14 +107,12 @@ class Physics(mjcf.Physics):
             super().step(nstep)
             return
         model, data = self._model_ptr, self._data_ptr
-        np.copyto(self._warnings_before, self._warnings)
+        before = self._warnings.tolist()  # Counts only grow: any change is a new warning.
         mujoco.mj_step2(model, data)
         if nstep > 1:
             mujoco.mj_step(model, data, nstep - 1)
         mujoco.mj_step1(model, data)
-        np.greater(self._warnings, self._warnings_before, out=self._new_warnings)
-        if self._new_warnings.any():  # dm_control reports it (raises or logs), as it would:
-            before = self._warnings_before.copy()
+        if self._warnings.tolist() != before:  # dm_control reports it (raises or logs):
             with self.check_invalid_state():  # ... comparing with the counts before the step.
                 np.copyto(self._warnings_before, before)
 
@@ -152,17 +149,23 @@ class Physics(mjcf.Physics):
         """Chassis xy [m]."""
         return self._chassis_xy.copy()
 
+    def position_floats(self) -> tuple[float, float]:
+        """Chassis x, y [m] as Python floats (what the per-step bookkeeping needs)."""
+        x, y = self._chassis_xy.tolist()
+        return x, y
+
     def wheel_speeds(self) -> np.ndarray:
         """(2,) left, right wheel angular velocity [rad/s]."""
-        return self._qvel[self.wiring.wheel_qvel]
+        if self._wheel_qvel is None:
+            return self._qvel[self.wiring.wheel_qvel]
+        return self._wheel_qvel.copy()
 
     def touching_wall(self) -> bool:
         """Whether any robot geom is in contact with a maze wall."""
         data = self._data_ptr
         if data.ncon == 0:
             return False
-        wall_robot = self._wall_robot
-        return any((a, b) in wall_robot for a, b in data.contact.geom.tolist())
+        return not self._wall_robot.isdisjoint(map(tuple, data.contact.geom.tolist()))
 
     def set_pose(self, x: float, y: float, heading: float) -> None:
         """Places the robot on the floor at (x, y) facing `heading`, at rest."""
@@ -262,8 +265,8 @@ class EightMaze(base.Task):
         self._heading += wrap_angle_float(yaw - self._yaw)
         self._yaw = yaw
         self.collided = physics.touching_wall()
-        x, y = physics.position()
-        self.itinerary.update(self.step_count, float(x), float(y))
+        x, y = physics.position_floats()
+        self.itinerary.update(self.step_count, x, y)
         super().after_step(physics)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
@@ -280,7 +283,7 @@ class EightMaze(base.Task):
                 origins, directions = physics.rays()
                 extra = ray_segment_distances(origins, directions, self.layout.tutor_walls[walls])
                 tutor_ranges = np.minimum(distances, extra) / cutoffs
-        x, y = physics.position()
+        x, y = physics.position_floats()
         cues = self.itinerary.cues(x, y) if self.use_cues else np.zeros(NUM_CUES)
         return collections.OrderedDict(
             ranges=ranges,
@@ -304,6 +307,15 @@ class EightMaze(base.Task):
     def events(self) -> list[Event]:
         """Stem passes and decisions so far this episode."""
         return self.itinerary.events
+
+
+def _consecutive_view(array: np.ndarray, addresses: np.ndarray) -> np.ndarray | None:
+    """A view of `array` at `addresses` when they are consecutive, else None."""
+    first = int(addresses[0]) if len(addresses) else 0
+    consecutive = len(addresses) > 0 and np.array_equal(
+        addresses, np.arange(first, first + len(addresses))
+    )
+    return array[first : first + len(addresses)] if consecutive else None
 
 
 def _checked_start(
