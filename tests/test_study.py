@@ -146,3 +146,13 @@ def test_the_papers_numbers_are_quoted_from_one_table():
         "| paper, variance | 1.2e-07 | - | 2.0e-09 | - |"
     )
     assert paper.UNCUED_OPEN_LOOP.to_dict()["nrmse"] == {"mean": 0.0171, "var": 5.4466e-06}
+
+
+def test_the_papers_row_is_experiment_1_when_the_configs_are_one():
+    """`--paper-config` equal to `--uncued-config`: experiment 1's runs are the paper's row,
+    not trained a second time (nothing is trained here: no dataset is even given)."""
+    size = study.SIZES["quick"]
+    same = study._configs("uncued_physics", "cued_physics", "uncued_physics")
+    uncued = [object()]
+    runs, failed = study._paper_method(size, same, None, uncued, study._Progress(False))
+    assert runs is uncued and failed == []

@@ -202,9 +202,18 @@ def _experiment1(
 
 
 def _paper_method(
-    size: StudySize, config: EsnConfig, data: Dataset, clock: _Progress, **common: Any
+    size: StudySize,
+    configs: dict[str, EsnConfig],
+    data: Dataset,
+    uncued: list[experiment1.RunResult],
+    clock: _Progress,
+    **common: Any,
 ) -> tuple[list[experiment1.RunResult], list[jobs.Failure]]:
-    """Experiment 1's closed loop with the paper's training, for the report's second row."""
+    """Experiment 1's closed loop with the paper's training, for the report's second row:
+    `uncued` itself (experiment 1's runs, not trained twice) when its config is the paper's."""
+    config = configs["paper"]
+    if config == configs["uncued"]:
+        return uncued, []
     clock.say(f"experiment 1, the paper's training: {size.uncued_runs} uncued ESN(s)")
     runs, failed = jobs.completed_runs(
         functools.partial(experiment1.run, data, config),
@@ -262,7 +271,8 @@ def run(
     """Runs the study and writes its report, figures and recording; returns the report.
 
     `paper_config` trains the paper's row of the uncued closed loop (as many ESNs as
-    `uncued_config`, on the same data, closed loop only).
+    `uncued_config`, on the same data, closed loop only); when it is `uncued_config`'s
+    config, experiment 1's runs are that row, not trained twice.
 
     `data` and `cued_data` replace the generated tutor datasets (for example files made
     once with `robotmaze generate`).
@@ -299,7 +309,7 @@ def run(
         size, configs["uncued"], datasets["uncued"], figures_dir, clock, **common
     )
     paper_runs, failed_paper = _paper_method(
-        size, configs["paper"], datasets["uncued"], clock, **common
+        size, configs, datasets["uncued"], uncued, clock, **common
     )
     cued, failed_cued = _experiment2(size, configs["cued"], datasets["cued"], clock, **common)
 
@@ -311,7 +321,8 @@ def run(
     clock.say("writing the report and the recording")
     _write(report, found, uncued, cued, datasets["uncued"], out, rrd, live)
     clock.say(f"done: {out}, {Path(out).with_suffix('.md')}, {rrd}")
-    jobs.raise_failures(failed + failed_cued, 2 * size.uncued_runs + size.cued_runs, str(out))
+    trained = size.uncued_runs * (1 + (paper_runs is not uncued)) + size.cued_runs
+    jobs.raise_failures(failed + failed_cued, trained, str(out))
     return report
 
 
