@@ -2,6 +2,8 @@
 
     python scripts/benchmark.py [--steps 2000] [--passes 3] [--fit-steps 45000]
                                 [--recording-steps 10000] [--dtype float64] [--also-float32]
+                                [--study results/study_full_plain.json]
+                                [--study-before results/study_full_before.json]
                                 [--out results/benchmark.json]
 
 Rows (microseconds per control step unless said otherwise; target = the issue's ratio):
@@ -17,6 +19,11 @@ Rows (microseconds per control step unless said otherwise; target = the issue's 
   recording    writing a `--recording-steps` tutor rollout's .rrd, as a fraction of the
                rollout (`robotmaze.recording.cost`: 2D, and 3D scene with its
                recorder; `robotmaze rollout`'s default length)                  (<= 5%)
+  study        the wall time of the `robotmaze study` report `--study` against the floor
+               of its work on its workers (`study_work`: every reservoir step at the bare
+               step, every physics step at the raw substeps, one ridge solve per ESN,
+               from this run's floors), and against the report `--study-before` (the
+               same study before the speed work) [s]      (<= 0.5 of before, `vs_before`)
 
 Floors are measured on the very states ours runs on: before each control step the MuJoCo data
 is copied to a twin, which takes the raw substeps with the same controls, and the bare
@@ -51,7 +58,9 @@ from robotmaze.reservoir.update import DTYPES
 from robotmaze.world.task import CONTROL_TIMESTEP_S, PHYSICS_TIMESTEP_S
 
 SUBSTEPS = round(CONTROL_TIMESTEP_S / PHYSICS_TIMESTEP_S)
-TARGETS = {"physics": 1.2, "closed_loop": 1.15, "fit": 1.1, "training": 3.0, "recording": 0.05}
+TARGETS = {"physics": 1.2, "closed_loop": 1.15, "fit": 1.1, "training": 3.0, "recording": 0.05,
+           "study": None}  # fmt: skip
+STUDY_TARGET = 0.5  # Of the wall time of the same study before the speed work.
 PRESET = "uncued_physics"
 
 
@@ -181,17 +190,19 @@ def fit_row(fit_steps: int, repeats: int, dtype: str) -> dict[str, float]:
     rng = np.random.default_rng(0)
     inputs = rng.uniform(0, 1, (fit_steps, config.n_inputs))
     targets = np.cumsum(inputs[:, 0] - inputs[:, 7]) * 0.01
-    ours, floor, ours_wall, floor_wall = [], [], [], []
+    ours, floor, ours_wall, floor_wall, ridge = [], [], [], [], []
     for _ in range(repeats):
         bare = BareReservoir(Esn(config, 1))
         start, wall = time.process_time(), time.perf_counter()
         f = bare.run(inputs)[config.warmup :]
+        solve = time.process_time()
         y = targets[config.warmup :, None]
         mean_f, mean_y = f.mean(axis=0), y.mean(axis=0)
         a = f.T @ f - len(f) * np.outer(mean_f, mean_f)
         b = f.T @ y - len(f) * np.outer(mean_f, mean_y)
         linalg.solve(a + config.ridge * np.eye(len(a)), b, assume_a="sym")
         floor.append(time.process_time() - start)
+        ridge.append(time.process_time() - solve)
         floor_wall.append(time.perf_counter() - wall)
         del f, a
         esn = Esn(config, 1)
@@ -202,7 +213,7 @@ def fit_row(fit_steps: int, repeats: int, dtype: str) -> dict[str, float]:
         del esn
     return {"ours_s": min(ours), "floor_s": min(floor), "ratio": min(ours) / min(floor),
             "ours_wall_s": min(ours_wall), "floor_wall_s": min(floor_wall),
-            "steps": fit_steps}  # fmt: skip
+            "ridge_s": min(ridge), "steps": fit_steps}  # fmt: skip
 
 
 def training_row(fit_steps: int) -> dict[str, float]:
@@ -226,6 +237,50 @@ def recording_row(steps: int) -> dict[str, float]:
     return {**measured, "ratio": measured["fraction_3d"]}
 
 
+def study_work(report: dict) -> dict[str, float]:
+    """What a study report's runs had to compute, each distinct step once: reservoir steps
+    (each ESN's training and open-loop test over its dataset, one closed loop per uncued
+    ESN, one per sequence per cued ESN, the analysis), physics control steps (the tutor
+    datasets, the closed loops, the analysis) and ridge solves (one per ESN)."""
+    size = report["size"]
+    e1, e2 = report["experiment1"], report["experiment2"]
+    closed = size["closed_loop_steps"]
+    uncued = [e1]
+    if "experiment1_paper" in report and report["experiment1_paper"]["config"] != e1["config"]:
+        uncued.append(report["experiment1_paper"])
+    n_uncued = sum(e["closed_loop"]["runs"] for e in uncued)
+    n_cued = len(e2["seeds"])
+    sequences = len(e2["sequences"])
+    datasets = e1["data"]["steps"] + e2["data"]["cued"]["steps"]
+    analysis = report["analysis"]["steps"]
+    reservoir = (
+        sum(e["closed_loop"]["runs"] * (e["data"]["steps"] + closed) for e in uncued)
+        + n_cued * (e2["data"]["cued"]["steps"] + sequences * closed)
+        + analysis
+    )
+    physics = datasets + n_uncued * closed + n_cued * sequences * closed + analysis
+    solves = n_uncued + n_cued
+    return {"reservoir_steps": reservoir, "physics_steps": physics, "ridge_solves": solves}
+
+
+def study_row(path: Path, before: Path, rows: dict[str, dict[str, float]]) -> dict[str, float]:
+    """The study report at `path`: its wall time against the floor of its work (`study_work`
+    at this run's floors, shared by its workers) and against the report `before`."""
+    report, earlier = (json.loads(p.read_text()) for p in (path, before))
+    work = study_work(report)
+    workers = report.get("workers", 2)  # Reports before "workers" was kept: the default, 2.
+    floor_cpu = (
+        work["reservoir_steps"] * rows["reservoir"]["floor_us"] * 1e-6
+        + work["physics_steps"] * rows["physics"]["floor_us"] * 1e-6
+        + work["ridge_solves"] * rows["fit"]["ridge_s"]
+    )
+    ours, then = report["timings"]["total_s"], earlier["timings"]["total_s"]
+    return {"ours_s": ours, "floor_s": floor_cpu / workers, "ratio": ours * workers / floor_cpu,
+            "before_s": then, "vs_before": ours / then, "vs_before_target": STUDY_TARGET,
+            "workers": workers, "report": str(path), "before": str(before),
+            **work}  # fmt: skip
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=2000)
@@ -242,6 +297,12 @@ def main() -> int:
     parser.add_argument("--dtype", choices=sorted(DTYPES), default="float64")
     parser.add_argument("--also-float32", action="store_true",
                         help="add the reservoir, closed-loop and fit rows in float32")  # fmt: skip
+    parser.add_argument("--study", type=Path, default=Path("results/study_full_plain.json"),
+                        help="study report whose wall time is compared with its floor "
+                        "(skipped if absent)")  # fmt: skip
+    parser.add_argument("--study-before", type=Path,
+                        default=Path("results/study_full_before.json"),
+                        help="the same study's report before the speed work")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("results/benchmark.json"))
     args = parser.parse_args()
 
@@ -254,6 +315,8 @@ def main() -> int:
         rows.update({f"{name}_float32": row for name, row in single.items()})
     rows["training"] = training_row(args.fit_steps)
     rows["recording"] = recording_row(args.recording_steps)
+    if args.study.is_file() and args.study_before.is_file():
+        rows["study"] = study_row(args.study, args.study_before, rows)
     for name, row in rows.items():
         row["target"] = TARGETS.get(name.removesuffix("_float32"))
         ours = row.get("ours_us", row.get("ours_s", row.get("write_3d_us")))
@@ -262,6 +325,9 @@ def main() -> int:
         target = f"target <= {row['target']}" if row["target"] else ""
         print(f"{name:20s} {ours:10.2f} {unit} vs {ref:10.2f} {unit}  "
               f"({row['ratio']:.3f}x) {target}")  # fmt: skip
+        if "vs_before" in row:
+            print(f"{'':20s} {row['vs_before']:.3f}x of {row['before_s']:.0f} s before  "
+                  f"target <= {row['vs_before_target']}")  # fmt: skip
     rows["setup"] = {
         "steps": args.steps,
         "passes": args.passes,

@@ -5,6 +5,7 @@ Tiny: one uncued and one cued ESN (the real presets, on the session's 50,000-ste
 datasets), 1,500 closed-loop steps per run; about a minute on 2 cores.
 """
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -156,3 +157,23 @@ def test_the_papers_row_is_experiment_1_when_the_configs_are_one():
     uncued = [object()]
     runs, failed = study._paper_method(size, same, None, uncued, study._Progress(False))
     assert runs is uncued and failed == []
+
+
+def test_the_benchmark_counts_the_work_of_a_real_report(tiny_study):
+    """`scripts/benchmark.py`'s study floor reads a study report: each ESN's dataset and
+    closed loops (one per uncued ESN, one per sequence per cued ESN), the analysis."""
+    spec = importlib.util.spec_from_file_location(
+        "benchmark", Path(__file__).parents[1] / "scripts" / "benchmark.py"
+    )
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    root, _ = tiny_study
+    report = json.loads((root / "results" / "study.json").read_text())
+    work = benchmark.study_work(report)
+    data, closed, sequences = 50_000, 1_500, len(experiment2.DEFAULT_SEQUENCES)
+    assert work == {
+        "reservoir_steps": 2 * (data + closed) + (data + sequences * closed) + 1_500,
+        "physics_steps": 2 * data + 2 * closed + sequences * closed + 1_500,
+        "ridge_solves": 3,
+    }
+    assert report["workers"] == 1

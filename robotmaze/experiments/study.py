@@ -318,6 +318,7 @@ def run(
     jobs.mark_failures(report, failed + failed_cued)
     clock.done("total_s", since_start=True)
     report["timings"] = clock.timings
+    report["workers"] = workers
     clock.say("writing the report and the recording")
     _write(report, found, uncued, cued, datasets["uncued"], out, rrd, live)
     clock.say(f"done: {out}, {Path(out).with_suffix('.md')}, {rrd}")
