@@ -9,9 +9,14 @@ that fails under plain cloning beside the same seeds trained by the other method
 
 import argparse
 import shlex
+import signal
 import sys
 
+from robotmaze.errors import UsageError
 from robotmaze.experiments import closed_loop_training as experiment
+from robotmaze.files import handle_termination
+
+EXIT_USAGE = 2
 
 
 def main(argv: list[str]) -> int:
@@ -54,4 +59,12 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    handle_termination()  # SIGTERM unwinds like Ctrl-C: the worker pool is shut down.
+    try:
+        sys.exit(main(sys.argv[1:]))
+    except UsageError as error:
+        print(f"closed_loop_training.py: error: {error}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+    except KeyboardInterrupt as interrupt:  # Ctrl-C, or SIGTERM as `files.Terminated`.
+        print(f"closed_loop_training.py: {str(interrupt) or 'interrupted'}", file=sys.stderr)
+        sys.exit(128 + getattr(interrupt, "signum", signal.SIGINT))

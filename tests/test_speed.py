@@ -101,6 +101,20 @@ def test_contacts_and_rays_agree_when_the_robot_hits_a_wall():
     assert touched > 0
 
 
+def test_a_rollouts_ray_ends_are_the_step_by_step_ones():
+    """`rollout.run` keeps the rays' frames and computes where they stop once, at the end:
+    the numbers of `physics.rays()` at every step, bit for bit."""
+    env = robotmaze.load(seed=0, tutor_walls=True)
+    physics, seen = env.physics, []
+    observer = lambda t: seen.append(physics.rays())  # noqa: E731 (after the policy acted)
+    log = rollout.run(env, BraitenbergTutor.for_env(env), 400, progress=False, observer=observer)
+    cutoffs = physics.wiring.cutoffs
+    for t, (origins, directions) in enumerate(seen):
+        assert np.array_equal(log.ray_origins[t], origins)
+        expected = origins + directions * (log.ranges[t] * cutoffs)[:, None]
+        assert np.array_equal(log.ray_ends[t], expected), t
+
+
 def test_python_float_drive_is_numpys():
     env = robotmaze.load()
     robot = env.task.robot

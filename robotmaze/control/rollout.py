@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from robotmaze.errors import UsageError, check_int, first_line
 from robotmaze.world.itinerary import sequence_accuracy
+from robotmaze.world.task import ray_directions
 from robotmaze.world.trajectory import Event, Trajectory
 
 # A loop of the 8 takes about 380 control steps: this long without a stem pass is a stall.
@@ -74,11 +75,12 @@ def run(
     except control.PhysicsError as error:
         raise UsageError(f"the physics is unstable from the start: {first_line(error)}") from None
     policy.reset(timestep.observation)
+    axes = np.empty_like(log.ray_origins)  # The rays' raw frames; directions once, at the end.
     for t in tqdm(
         range(steps), desc=description, unit="step", disable=not progress, mininterval=0.5
     ):
         obs = timestep.observation
-        origins, directions = physics.rays()
+        origins, axes[t] = physics.ray_frames()
         action = policy(obs)
         if observer is not None:
             observer(t)
@@ -86,7 +88,6 @@ def run(
         log.ranges[t] = obs["ranges"]
         log.cues[t] = obs["cues"]
         log.ray_origins[t] = origins
-        log.ray_ends[t] = origins + directions * (obs["ranges"] * physics.wiring.cutoffs)[:, None]
         log.wheel_commands[t] = action
         log.heading_command[t] = policy.heading_command
         log.collisions[t] = task.collided
@@ -94,13 +95,22 @@ def run(
         try:
             timestep = env.step(action)
         except control.PhysicsError as error:
+            _ray_ends(log, axes, physics.wiring.cutoffs, t + 1)
             return _ended_unstable(log, task.events(), t, first_line(error))
         if timestep.last() and t < steps - 1:
             raise UsageError(
                 f"the episode ended after {t + 1} steps; raise the time limit to run {steps}"
             )
+    _ray_ends(log, axes, physics.wiring.cutoffs, steps)
     log.events = [e for e in task.events() if e.step < steps]
     return log
+
+
+def _ray_ends(log: Trajectory, axes: np.ndarray, cutoffs: np.ndarray, steps: int) -> None:
+    """Fills `log.ray_ends` for its first `steps` rows from the rays' frames `axes` and the
+    observed ranges: where each ray stops, the same numbers as step by step."""
+    origins, ranges = log.ray_origins[:steps], log.ranges[:steps]
+    log.ray_ends[:steps] = origins + ray_directions(axes[:steps]) * (ranges * cutoffs)[..., None]
 
 
 def _ended_unstable(log: Trajectory, events: list[Event], t: int, message: str) -> Trajectory:

@@ -97,6 +97,11 @@ class Physics(mjcf.Physics):
         # consecutive (they are in the shipped robots), else read by index.
         self._ranges_raw = _consecutive_view(data.sensordata, wiring.sensor_adr)
         self._wheel_qvel = _consecutive_view(data.qvel, wiring.wheel_qvel)
+        xpos = _consecutive_view(data.site_xpos, wiring.sites)
+        xmat = _consecutive_view(data.site_xmat, wiring.sites)
+        # xmat rows are the frame's axes' coordinates by row: z axis' x, y are [2], [5].
+        self._ray_xpos = None if xpos is None else xpos[:, :2]
+        self._ray_axes = None if xmat is None else xmat[:, 2:6:3]
 
     def step(self, nstep: int = 1) -> None:
         """dm_control's legacy step, the same MuJoCo calls in the same order (mj_step2, then
@@ -131,14 +136,17 @@ class Physics(mjcf.Physics):
 
     def rays(self) -> tuple[np.ndarray, np.ndarray]:
         """World xy origins (8, 2) and unit xy directions (8, 2) of the rangefinder rays."""
+        origins, axes = self.ray_frames()
+        return origins.copy(), ray_directions(axes)
+
+    def ray_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rays' raw frames: world xy origins (8, 2) and the xy of each site's z axis
+        (8, 2), along which its ray runs (not normalised: `ray_directions`). Views of
+        MuJoCo's arrays when the sites are consecutive (a rollout copies them every step)."""
+        if self._ray_xpos is not None:
+            return self._ray_xpos, self._ray_axes
         sites = self.wiring.sites
-        axes = self._site_xmat[sites]  # The rays run along each site's z axis: xmat[2], [5].
-        dx, dy = axes[:, 2], axes[:, 5]
-        norm = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm's sum of squares, in its order.
-        directions = np.empty((len(sites), 2))
-        np.divide(dx, norm, out=directions[:, 0])
-        np.divide(dy, norm, out=directions[:, 1])
-        return self._site_xpos[sites, :2], directions
+        return self._site_xpos[sites, :2], self._site_xmat[sites][:, 2:6:3]
 
     def yaw(self) -> float:
         """Chassis heading in [-pi, pi] [rad]."""
@@ -307,6 +315,17 @@ class EightMaze(base.Task):
     def events(self) -> list[Event]:
         """Stem passes and decisions so far this episode."""
         return self.itinerary.events
+
+
+def ray_directions(axes: np.ndarray) -> np.ndarray:
+    """Unit xy directions (..., 2) from the xy of the sites' z axes (..., 2) (`ray_frames`),
+    the same operations on one step's rays or on a whole rollout's."""
+    dx, dy = axes[..., 0], axes[..., 1]
+    norm = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm's sum of squares, in its order.
+    directions = np.empty(axes.shape)
+    np.divide(dx, norm, out=directions[..., 0])
+    np.divide(dy, norm, out=directions[..., 1])
+    return directions
 
 
 def _consecutive_view(array: np.ndarray, addresses: np.ndarray) -> np.ndarray | None:
