@@ -82,7 +82,10 @@ EYE_BACK_M = 2.5
 def ray_colors(ranges: np.ndarray) -> np.ndarray:
     """(N,) sensor values in [0, 1] -> (N, 3) uint8 colours, near = red, far = green."""
     v = np.clip(ranges, 0.0, 1.0)
-    return (np.stack([1.0 - v, v, np.zeros_like(v)], axis=-1) * 255).astype(np.uint8)
+    colors = np.zeros((*v.shape, 3), np.uint8)
+    colors[..., 0] = (1.0 - v) * 255  # Cast as astype(np.uint8) does: truncated.
+    colors[..., 1] = v * 255
+    return colors
 
 
 def strips_array(points: np.ndarray) -> pa.Array:
@@ -245,19 +248,39 @@ def _rotate(quat_wxyz: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return vectors + w * t + np.cross(u, t)
 
 
+def _rotation_matrices(quat_wxyz: np.ndarray) -> np.ndarray:
+    """The rotation matrices (..., 3, 3) of unit quaternions (..., 4) w, x, y, z."""
+    w, x, y, z = np.moveaxis(quat_wxyz, -1, 0)
+    rows = (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
 def rays(poses: BodyPoses, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World origins and ends (T, 8, 3) of the rangefinder rays; `ranges` (T, 8) in [0, 1]
-    of each sensor's cutoff, as the trajectory holds them."""
+    of each sensor's cutoff, as the trajectory holds them. Each body's rotation is made
+    once per step and applied to all its sites (one matrix product over the rollout)."""
     model = poses.model
     sites = rangefinder_sites(model)
     column = {int(b): i for i, b in enumerate(poses.bodies)}
     k = np.array([column[int(b)] for b in model.site_bodyid[sites]])
-    pos, quat = poses.xpos[:, k], poses.xquat[:, k]  # (T, 8, ...) pose of each site's body
     site_dirs = np.zeros((len(sites), 3))
     for i, s in enumerate(sites):  # rangefinders look along their site's +z axis
         site_dirs[i] = _rotate(model.site_quat[s], np.array([0.0, 0.0, 1.0]))
-    origins = pos + _rotate(quat, model.site_pos[sites])
-    directions = _rotate(quat, site_dirs)
+    origins = np.empty((poses.steps, len(sites), 3))
+    directions = np.empty_like(origins)
+    for body in np.unique(k):
+        on = k == body
+        rows = _rotation_matrices(poses.xquat[:, body]).reshape(-1, 3)  # (T * 3, 3)
+        local = np.concatenate([model.site_pos[sites[on]], site_dirs[on]])  # (2 S, 3)
+        turned = (rows @ local.T).reshape(poses.steps, 3, -1).swapaxes(1, 2)  # (T, 2 S, 3)
+        count = int(on.sum())
+        at = slice(None) if count == len(sites) else on  # One body (the usual): no mask.
+        origins[:, at] = poses.xpos[:, body, None] + turned[:, :count]
+        directions[:, at] = turned[:, count:]
     cutoffs = model.sensor_cutoff[model.sensor_type == mujoco.mjtSensor.mjSENS_RANGEFINDER]
     return origins, origins + directions * (ranges * cutoffs)[..., None]
 
