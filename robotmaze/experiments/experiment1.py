@@ -100,8 +100,8 @@ def run_seed(
 ) -> RunResult:
     """Trains one ESN and drives with it, then (from the same start) asks it for each of
     `control_sequences` (an ESN that takes no cues: that same closed loop, scored against
-    each, `closed_loop.follow`). With `keep`, the rollouts and predictions stay; with `save_model`,
-    the result holds the ESN's model file bytes."""
+    each, `closed_loop.follow`). With `keep`, the rollouts and predictions stay; with
+    `save_model`, the result holds the ESN's model file bytes."""
     started = time.perf_counter()
     model, result = train(data, config, seed)
     trained = time.perf_counter()

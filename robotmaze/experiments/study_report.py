@@ -62,7 +62,7 @@ def _open_loop_uncued(e1: dict[str, Any]) -> tuple[str, str]:
         f"{ol.get('measured_on', 'the unwrapped heading')}"
         + (
             "; with the turn among the outputs the numbers do not compare with the paper's. "
-            if "turn" in ol.get("measured_on", "")
+            if e1["config"].get("target") == "heading_and_turn"
             else ". "
         )
         + "The paper's table fits worse on physics data and does not close the loop "

@@ -241,13 +241,6 @@ def log_model(
     return logged
 
 
-def _rotate(quat_wxyz: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """Rotates `vectors` (..., 3) by unit quaternions (..., 4) w, x, y, z (broadcasting)."""
-    w, u = quat_wxyz[..., :1], quat_wxyz[..., 1:]
-    t = 2.0 * np.cross(u, vectors)
-    return vectors + w * t + np.cross(u, t)
-
-
 def _rotation_matrices(quat_wxyz: np.ndarray) -> np.ndarray:
     """The rotation matrices (..., 3, 3) of unit quaternions (..., 4) w, x, y, z."""
     w, x, y, z = np.moveaxis(quat_wxyz, -1, 0)
@@ -267,9 +260,8 @@ def rays(poses: BodyPoses, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     sites = rangefinder_sites(model)
     column = {int(b): i for i, b in enumerate(poses.bodies)}
     k = np.array([column[int(b)] for b in model.site_bodyid[sites]])
-    site_dirs = np.zeros((len(sites), 3))
-    for i, s in enumerate(sites):  # rangefinders look along their site's +z axis
-        site_dirs[i] = _rotate(model.site_quat[s], np.array([0.0, 0.0, 1.0]))
+    # Rangefinders look along their site's +z axis: the third column of its rotation.
+    site_dirs = _rotation_matrices(model.site_quat[sites])[:, :, 2]
     origins = np.empty((poses.steps, len(sites), 3))
     directions = np.empty_like(origins)
     for body in np.unique(k):

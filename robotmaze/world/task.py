@@ -153,12 +153,8 @@ class Physics(mjcf.Physics):
         xmat = self._chassis_xmat
         return float(np.arctan2(xmat[3], xmat[0]))
 
-    def position(self) -> np.ndarray:
-        """Chassis xy [m]."""
-        return self._chassis_xy.copy()
-
-    def position_floats(self) -> tuple[float, float]:
-        """Chassis x, y [m] as Python floats (what the per-step bookkeeping needs)."""
+    def position(self) -> tuple[float, float]:
+        """Chassis x, y [m], as Python floats (what the per-step bookkeeping needs)."""
         x, y = self._chassis_xy.tolist()
         return x, y
 
@@ -273,7 +269,7 @@ class EightMaze(base.Task):
         self._heading += wrap_angle_float(yaw - self._yaw)
         self._yaw = yaw
         self.collided = physics.touching_wall()
-        x, y = physics.position_floats()
+        x, y = physics.position()
         self.itinerary.update(self.step_count, x, y)
         super().after_step(physics)
 
@@ -291,7 +287,7 @@ class EightMaze(base.Task):
                 origins, directions = physics.rays()
                 extra = ray_segment_distances(origins, directions, self.layout.tutor_walls[walls])
                 tutor_ranges = np.minimum(distances, extra) / cutoffs
-        x, y = physics.position_floats()
+        x, y = physics.position()
         cues = self.itinerary.cues(x, y) if self.use_cues else np.zeros(NUM_CUES)
         return collections.OrderedDict(
             ranges=ranges,
