@@ -51,7 +51,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -333,15 +332,29 @@ def startup_rows(repeats: int) -> dict[str, dict[str, float]]:
     return rows
 
 
+# Run by `peak_rss_mb` in a small Python of its own: Linux carries a process's peak RSS
+# over fork and exec into the child's, so measured straight from this (large) process every
+# child would report at least this process's own peak.
+_LAUNCHER = """
+import os, subprocess, sys
+child = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+_, status, usage = os.wait4(child.pid, 0)
+sys.stderr.write(child.stderr.read().decode(errors="replace"))
+print(usage.ru_maxrss)
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 def peak_rss_mb(command: list[str]) -> float:
-    """The peak resident memory of `command` run in its own process [MB] (it must succeed)."""
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(process.pid, 0)
-    process.returncode = os.waitstatus_to_exitcode(status)
-    error = process.stderr.read().decode(errors="replace") if process.stderr else ""
-    if process.returncode != 0:
-        raise RuntimeError(f"{' '.join(command)} failed ({process.returncode}): {error[-500:]}")
-    return usage.ru_maxrss * KIB / 1e6
+    """The peak resident memory of `command` run in its own process [MB] (it must succeed).
+
+    The command is started by a small launcher process, whose own peak (tens of MB) is
+    what the command's peak is measured from, not this benchmark's."""
+    done = subprocess.run([sys.executable, "-c", _LAUNCHER, *command], capture_output=True)
+    if done.returncode != 0:
+        error = done.stderr.decode(errors="replace")
+        raise RuntimeError(f"{' '.join(command)} failed ({done.returncode}): {error[-500:]}")
+    return int(done.stdout.decode().split()[-1]) * KIB / 1e6
 
 
 def memory_row(lengths: tuple[int, int]) -> dict[str, float]:
