@@ -15,6 +15,7 @@ import dataclasses
 import itertools
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -101,6 +102,19 @@ class LoopVerdict:
     def success(self) -> bool:
         """K loops completed, alternating, with no failure before the K-th ended."""
         return self.end_step is not None and self.alternated and self.failure is None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The verdict as a results JSON entry: the fields, the failure as its step and
+        kind, and `success`."""
+        return {
+            "loops_asked": self.loops_asked,
+            "loops_completed": self.loops_completed,
+            "alternated": self.alternated,
+            "failure_step": None if self.failure is None else self.failure[0],
+            "failure_kind": None if self.failure is None else self.failure[1],
+            "end_step": self.end_step,
+            "success": self.success,
+        }
 
 
 def stall_steps(pace: LoopTime | None) -> int:

@@ -10,6 +10,11 @@ asked of it, step for step (tests/test_closed_loop.py), and only the scoring dif
 drives such a model once and scores that rollout against every sequence (`rescored`).
 A rollout driven before can stand in for that one drive: `drive_recorded` returns it as a
 `Driven`, which carries what it was driven with, and `follow` checks that before reusing it.
+
+`drive` runs a fixed number of steps and its `alternates` asks for no failure in all of
+them. `drive_loops` is the verdict in loops instead (`control.loop_time`): the run is as long
+as the body needs for K loops at the pace measured in its own tutor data, and `alternates`
+is K loops completed, alternating, with no failure before the K-th ends.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from robotmaze.analysis.labels import signed
-from robotmaze.control import rollout
+from robotmaze.control import loop_time, rollout
 from robotmaze.control.esn_policy import drive_alone
 from robotmaze.learning.progress import OnSteps, StepProgress
 from robotmaze.reservoir.network import Esn
@@ -127,6 +132,51 @@ def drive(
     summary = rollout.summarize(env, log, seed=seed)
     summary["alternates"] = summary["first_failure_step"] is None
     return summary, log
+
+
+def judged_in_loops(
+    summary: Mapping[str, Any], log: Trajectory, loops: int, pace: loop_time.LoopTime
+) -> dict[str, Any]:
+    """A closed loop's summary (`drive`) judged in loops: "loop_verdict" (the
+    `loop_time.judge` of its first `loops` loops at the body's `pace`, as a dict) and
+    "alternates" that verdict's success. The other keys stay as `drive` gave them."""
+    verdict = loop_time.judge(log, loops, pace)
+    return {**summary, "alternates": verdict.success, "loop_verdict": verdict.to_dict()}
+
+
+def drive_loops(
+    model: Esn,
+    start: Sequence[float],
+    pace: loop_time.LoopTime,
+    loops: int = loop_time.DEFAULT_LOOPS,
+    *,
+    max_steps: int | None = None,
+    robot: str | None = None,
+    perturb: str | None = None,
+    seed: int = 0,
+    sequence: str = "RL",
+    on_steps: OnSteps | None = None,
+) -> tuple[dict[str, Any], Trajectory]:
+    """`drive` for the steps a body of this `pace` needs for `loops` loops
+    (`LoopTime.budget`, at most `max_steps`), judged in loops (`judged_in_loops`).
+
+    `pace` is the body's loop time measured in its tutor data (`loop_time.loop_time` of
+    the dataset's `decision_steps`).
+    """
+    steps = pace.budget(loops)
+    if max_steps is not None:
+        steps = min(steps, max_steps)
+    summary, log = drive(
+        model,
+        start,
+        steps,
+        robot=robot,
+        perturb=perturb,
+        seed=seed,
+        sequence=sequence,
+        on_steps=on_steps,
+    )
+    return judged_in_loops(summary, log, loops, pace), log
 
 
 def _weights_digest(model: Esn) -> str:
