@@ -16,7 +16,16 @@ import pytest
 
 from robotmaze.control import loop_time, rollout
 from robotmaze.experiments import bodies
-from robotmaze.experiments.closed_loop import judged_in_loops
+from robotmaze.experiments.closed_loop import (
+    drive,
+    drive_loops,
+    follow,
+    follows_in_loops,
+    judged_in_loops,
+)
+from robotmaze.learning import dataset
+from robotmaze.learning.training import train
+from robotmaze.reservoir.config import load_config
 from robotmaze.world import robot_family
 from robotmaze.world.maze import arena_layout
 from robotmaze.world.robot import ROBOTS_DIR
@@ -68,11 +77,60 @@ def test_a_slow_body_is_judged_in_its_own_loops():
     assert row["failure_kind"] == bodies.TOO_FEW_LOOPS and row["failure_zone"] is not None
 
 
+def test_follows_in_loops_asks_the_first_loops_only():
+    log = _slow_log(1200, 3)
+    pace = loop_time.loop_time([e.step for e in log.events if e.kind == "decision"])
+    summary = {"decisions_taken": "LRL", "requested": "LRR", "alternates": False}
+    two = judged_in_loops(summary, log, 2, pace)
+    assert follows_in_loops(two, log, 2)  # The third decision, wrong, is beyond them.
+    assert not follows_in_loops(judged_in_loops(summary, log, 3, pace), log, 3)
+    log.collisions[2 * 1200 + 11] = True  # After the second loop ended: not counted.
+    assert follows_in_loops(two, log, 2)
+    log.collisions[700] = True
+    assert not follows_in_loops(two, log, 2)
+
+
+@pytest.fixture(scope="module")
+def tiny_esn(tmp_path_factory):
+    """A 60-unit ESN fitted on 1,200 steps of the reference robot's tutor data."""
+    path = tmp_path_factory.mktemp("tiny") / "tiny.toml"
+    path.write_text(TINY_ESN_TOML)
+    data, _ = dataset.generate(steps=1_600, seed=0, progress=False)
+    model, result = train(data, load_config(path), 0)
+    return model, result["extra"]["closed_loop_start"], loop_time.loop_time(data.decision_steps)
+
+
+def test_the_loop_mode_drives_the_budget_and_the_default_is_unchanged(tiny_esn):
+    """`drive_loops` is `drive` for the body's budget, step for step, plus the verdict in
+    loops; `follow` without a pace gives what it gave, with one it judges in loops."""
+    model, start, pace = tiny_esn
+    checkpoint = model.checkpoint()
+    plain, plain_log = drive(model, start, pace.budget(1), seed=0)
+    model.restore(checkpoint)
+    looped, looped_log = drive_loops(model, start, pace, 1, seed=0)
+    model.restore(checkpoint)
+    assert looped_log.steps == pace.budget(1) == plain_log.steps
+    np.testing.assert_array_equal(looped_log.pose, plain_log.pose)
+    verdict = looped.pop("loop_verdict")
+    assert looped.pop("alternates") == verdict["success"]
+    assert looped == {k: v for k, v in plain.items() if k != "alternates"}
+    capped, _ = drive_loops(model, start, pace, 1, max_steps=50, seed=0)
+    model.restore(checkpoint)
+    assert capped["steps"] == 50 and capped["alternates"] is False
+
+    by_steps, _ = follow(model, start, ["RL"], 0, pace.budget(1))
+    assert "loop_verdict" not in by_steps["RL"]
+    assert by_steps["RL"] == {**plain, "follows": by_steps["RL"]["follows"]}
+    by_loops, _ = follow(model, start, ["RL"], 0, pace.budget(1), pace=pace, loops=1)
+    assert by_loops["RL"]["loop_verdict"] == verdict
+    assert by_loops["RL"]["follows"] == follows_in_loops(by_loops["RL"], plain_log, 1)
+
+
 def test_the_dataset_holds_the_fit_then_test_loops_of_the_body():
     reference, slow = loop_time.LoopTime(395.0, 60, 10), loop_time.LoopTime(1168.0, 80, 10)
     assert bodies.data_steps(reference, 45_000, 13) == 45_000 + 5_135
     assert bodies.data_steps(slow, 45_000, 13) == 45_000 + 13 * 1168
-    assert bodies.data_steps(slow, 45_000, 10**6) == bodies.dataset.MAX_STEPS
+    assert bodies.data_steps(slow, 45_000, 10**6) == dataset.MAX_STEPS
 
 
 def test_weak_wheels_lag_more():

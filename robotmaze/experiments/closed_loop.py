@@ -39,7 +39,7 @@ from robotmaze.world.itinerary import (
     requested_letters,
     sequence_accuracy,
 )
-from robotmaze.world.trajectory import Trajectory
+from robotmaze.world.trajectory import OFF_COURSE, Trajectory
 
 # SeedSequence stream keys: the training sequence and the test sequences come from
 # different streams of the same seed, so a test sequence is never the training one.
@@ -179,6 +179,23 @@ def drive_loops(
     return judged_in_loops(summary, log, loops, pace), log
 
 
+def follows_in_loops(summary: Mapping[str, Any], log: Trajectory, loops: int) -> bool:
+    """`follows` judged in loops: the summary's first `loops` decisions all took the
+    requested loop and ended (`judged_in_loops`' "loop_verdict" has an end step), with no
+    collision and no off-course move up to the end of the last of them."""
+    end = summary["loop_verdict"]["end_step"]
+    if end is None:
+        return False
+    taken, requested = summary["decisions_taken"][:loops], summary["requested"][:loops]
+    off_course = any(e.kind == OFF_COURSE and e.step <= end for e in log.events)
+    return bool(
+        len(taken) == loops
+        and taken == requested
+        and not log.collisions[: end + 1].any()
+        and not off_course
+    )
+
+
 def _weights_digest(model: Esn) -> str:
     """Which trained ESN drove, from where: a digest of its readout weights, its reservoir
     state and its noise generator's state."""
@@ -290,9 +307,15 @@ def follow(
     prefix: str = "",
     driven: Driven | None = None,
     on_steps: OnSteps | None = None,
+    pace: loop_time.LoopTime | None = None,
+    loops: int = loop_time.DEFAULT_LOOPS,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, Trajectory]]:
     """Drives `model` once per requested sequence, each from the same checkpoint
     (independent runs), and puts it back there.
+
+    With the body's `pace` each closed loop is judged in its first `loops` loops instead
+    of all its `steps` (`judged_in_loops`, "follows" by `follows_in_loops`); `steps` is
+    then best `pace.budget(loops)`. Without it (the default) nothing changes.
 
     A model that takes no cues drives one rollout for all of them (module docstring), or
     none when `driven` is that rollout (`drive_recorded` of this model from `start` with
@@ -329,7 +352,11 @@ def follow(
                 once = summary, log
         else:
             summary, log = rescored(once[0], sequence), once[1]
-        summary["follows"] = follows(summary)
+        if pace is None:
+            summary["follows"] = follows(summary)
+        else:
+            summary = judged_in_loops(summary, log, loops, pace)
+            summary["follows"] = follows_in_loops(summary, log, loops)
         summaries[name] = summary
         if keep:
             series = {**log.series, "requested": requested_series(log, sequence)}
