@@ -208,6 +208,7 @@ def test_the_script_measures_two_bodies_end_to_end(tmp_path):
     assert stuck["tutor"]["success"] is False and stuck["tutor"]["failure_kind"] == "stall"
     assert stuck["tutor"]["failure_zone"] in (*bodies.ZONE_ORDER, bodies.OUTSIDE)
     assert results["tutor_failed"]["bodies"] == [0] and results["tutor_failed"]["esn"]["runs"] == 0
+    assert results["tutor_failures_by_kind"] == {"stall": 1}
     pace = run["measured"]["loop_steps"]
     assert 300 < pace < 500  # Body 1 drives about as fast as the reference robot.
     assert run["data_steps"] == 1200 + int(np.ceil(run["probe_pace"]["loop_steps"]))

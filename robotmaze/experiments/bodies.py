@@ -235,12 +235,11 @@ def probe(
     """A run's first job: the body's drawn traits, its wheel lag and its loop time in a
     short tutor run of the dataset's seed (None when even `MAX_PROBE_STEPS` hold fewer
     than two decisions: the tutor cannot drive it)."""
-    drawn = robot_family.draw_body(body, ranges)
-    xml = robot_family.body_xml(drawn)
     row: dict[str, Any] = {"body": body, "data_seed": data_seed, "pace": None}
     with tempfile.TemporaryDirectory(prefix="robotmaze-bodies-") as folder:
         path = Path(folder) / f"family_{body}.xml"
-        robot_family.write_robot(body, ranges, path)
+        drawn = robot_family.write_robot(body, ranges, path)
+        xml = path.read_text()
         steps = PROBE_STEPS
         while True:
             data, log = dataset.generate(
@@ -444,6 +443,9 @@ def summarize(rows: Sequence[Mapping[str, Any]], options: Options, config: EsnCo
         },
         "failures_by_kind": dict(collections.Counter(r["esn"]["failure_kind"] for r in failed)),
         "failures_by_zone": dict(collections.Counter(r["esn"]["failure_zone"] for r in failed)),
+        "tutor_failures_by_kind": dict(
+            collections.Counter(r["tutor"]["failure_kind"] for r in apart)
+        ),
         "trait_correlations": trait_correlations(scored),
         "config": config.to_dict(),
         "config_name": options.config,
@@ -555,6 +557,9 @@ def markdown(results: Mapping[str, Any]) -> str:
     """The report: the rates, failures by kind and zone, the traits by |r|, every run."""
     apart = results["tutor_failed"]
     kinds = ", ".join(f"{k} {n}" for k, n in sorted(results["failures_by_kind"].items()))
+    tutor_kinds = ", ".join(
+        f"{k} {n}" for k, n in sorted(results["tutor_failures_by_kind"].items())
+    )
     zones = ", ".join(f"{k} {n}" for k, n in sorted(results["failures_by_zone"].items()))
     correlations = sorted(
         results["trait_correlations"].items(),
@@ -597,7 +602,8 @@ def markdown(results: Mapping[str, Any]) -> str:
         f"The tutor succeeds in {_rate_text(results['tutor'])}. **Over those, the ESN "
         f"succeeds in {_rate_text(results['esn'])}.**\n\n"
         f"Runs where the tutor fails, apart: {apart['runs']} (bodies "
-        f"{apart['bodies'] or 'none'}); the ESN on them: {_rate_text(apart['esn'])}.\n\n"
+        f"{apart['bodies'] or 'none'}; the tutor's failures: {tutor_kinds or 'none'}); the "
+        f"ESN on them: {_rate_text(apart['esn'])}.\n\n"
         f"ESN failures by kind: {kinds or 'none'}. By place: {zones or 'none'}.\n\n"
         "## Traits against failure\n\n"
         "Point-biserial correlation of each trait with the ESN's failure over the runs where "
