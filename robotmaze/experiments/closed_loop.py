@@ -10,6 +10,11 @@ asked of it, step for step (tests/test_closed_loop.py), and only the scoring dif
 drives such a model once and scores that rollout against every sequence (`rescored`).
 A rollout driven before can stand in for that one drive: `drive_recorded` returns it as a
 `Driven`, which carries what it was driven with, and `follow` checks that before reusing it.
+
+`drive` runs a fixed number of steps and its `alternates` asks for no failure in all of
+them. `drive_loops` is the verdict in loops instead (`control.loop_time`): the run is as long
+as the body needs for K loops at the pace measured in its own tutor data, and `alternates`
+is K loops completed, alternating, with no failure before the K-th ends.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from robotmaze.analysis.labels import signed
-from robotmaze.control import rollout
+from robotmaze.control import loop_time, rollout
 from robotmaze.control.esn_policy import drive_alone
 from robotmaze.learning.progress import OnSteps, StepProgress
 from robotmaze.reservoir.network import Esn
@@ -34,7 +39,7 @@ from robotmaze.world.itinerary import (
     requested_letters,
     sequence_accuracy,
 )
-from robotmaze.world.trajectory import Trajectory
+from robotmaze.world.trajectory import OFF_COURSE, Trajectory
 
 # SeedSequence stream keys: the training sequence and the test sequences come from
 # different streams of the same seed, so a test sequence is never the training one.
@@ -127,6 +132,68 @@ def drive(
     summary = rollout.summarize(env, log, seed=seed)
     summary["alternates"] = summary["first_failure_step"] is None
     return summary, log
+
+
+def judged_in_loops(
+    summary: Mapping[str, Any], log: Trajectory, loops: int, pace: loop_time.LoopTime
+) -> dict[str, Any]:
+    """A closed loop's summary (`drive`) judged in loops: "loop_verdict" (the
+    `loop_time.judge` of its first `loops` loops at the body's `pace`, as a dict) and
+    "alternates" that verdict's success. The other keys stay as `drive` gave them."""
+    verdict = loop_time.judge(log, loops, pace)
+    return {**summary, "alternates": verdict.success, "loop_verdict": verdict.to_dict()}
+
+
+def drive_loops(
+    model: Esn,
+    start: Sequence[float],
+    pace: loop_time.LoopTime,
+    loops: int = loop_time.DEFAULT_LOOPS,
+    *,
+    max_steps: int | None = None,
+    robot: str | None = None,
+    perturb: str | None = None,
+    seed: int = 0,
+    sequence: str = "RL",
+    on_steps: OnSteps | None = None,
+) -> tuple[dict[str, Any], Trajectory]:
+    """`drive` for the steps a body of this `pace` needs for `loops` loops
+    (`LoopTime.budget`, at most `max_steps`), judged in loops (`judged_in_loops`).
+
+    `pace` is the body's loop time measured in its tutor data (`loop_time.loop_time` of
+    the dataset's `decision_steps`).
+    """
+    steps = pace.budget(loops)
+    if max_steps is not None:
+        steps = min(steps, max_steps)
+    summary, log = drive(
+        model,
+        start,
+        steps,
+        robot=robot,
+        perturb=perturb,
+        seed=seed,
+        sequence=sequence,
+        on_steps=on_steps,
+    )
+    return judged_in_loops(summary, log, loops, pace), log
+
+
+def follows_in_loops(summary: Mapping[str, Any], log: Trajectory, loops: int) -> bool:
+    """`follows` judged in loops: the summary's first `loops` decisions all took the
+    requested loop and ended (`judged_in_loops`' "loop_verdict" has an end step), with no
+    collision and no off-course move up to the end of the last of them."""
+    end = summary["loop_verdict"]["end_step"]
+    if end is None:
+        return False
+    taken, requested = summary["decisions_taken"][:loops], summary["requested"][:loops]
+    off_course = any(e.kind == OFF_COURSE and e.step <= end for e in log.events)
+    return bool(
+        len(taken) == loops
+        and taken == requested
+        and not log.collisions[: end + 1].any()
+        and not off_course
+    )
 
 
 def _weights_digest(model: Esn) -> str:
@@ -240,9 +307,15 @@ def follow(
     prefix: str = "",
     driven: Driven | None = None,
     on_steps: OnSteps | None = None,
+    pace: loop_time.LoopTime | None = None,
+    loops: int = loop_time.DEFAULT_LOOPS,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, Trajectory]]:
     """Drives `model` once per requested sequence, each from the same checkpoint
     (independent runs), and puts it back there.
+
+    With the body's `pace` each closed loop is judged in its first `loops` loops instead
+    of all its `steps` (`judged_in_loops`, "follows" by `follows_in_loops`); `steps` is
+    then best `pace.budget(loops)`. Without it (the default) nothing changes.
 
     A model that takes no cues drives one rollout for all of them (module docstring), or
     none when `driven` is that rollout (`drive_recorded` of this model from `start` with
@@ -279,7 +352,11 @@ def follow(
                 once = summary, log
         else:
             summary, log = rescored(once[0], sequence), once[1]
-        summary["follows"] = follows(summary)
+        if pace is None:
+            summary["follows"] = follows(summary)
+        else:
+            summary = judged_in_loops(summary, log, loops, pace)
+            summary["follows"] = follows_in_loops(summary, log, loops)
         summaries[name] = summary
         if keep:
             series = {**log.series, "requested": requested_series(log, sequence)}
