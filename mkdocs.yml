@@ -61,6 +61,7 @@ nav:
       - "Experiment 2": experiment2.md
       - "Experiment 3": experiment3.md
       - Robustness: robustness.md
+      - Any body: bodies.md
       - Speed: speed.md
       - Running on a cluster: cluster.md
       - Bad input: bad-input.md
