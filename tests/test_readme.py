@@ -211,6 +211,10 @@ def _check_names(parser: argparse.ArgumentParser, where: str, words: list[str]) 
     command = words[0]
     if command.isupper() or command.endswith(":"):
         return  # `robotmaze COMMAND --help` (a placeholder); `robotmaze rollout: ...` (output).
+    if command.startswith("-"):  # `robotmaze --help`: the top-level parser's own options.
+        unknown = [word for word in words if word not in parser._option_string_actions]
+        assert not unknown, f"{where}: robotmaze has no option {unknown[0]}"
+        return
     assert command in commands, f"{where}: no sub-command {command!r} in {' '.join(words)!r}"
     options = commands[command]._option_string_actions
     for word in words[1:]:
