@@ -64,7 +64,7 @@ from scipy import linalg, sparse
 import robotmaze
 from robotmaze.control.esn_policy import EsnPolicy
 from robotmaze.control.tutor import BraitenbergTutor
-from robotmaze.files import write_json
+from robotmaze.files import write_result
 from robotmaze.learning import dataset, training
 from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, PAPER_UNCUED_PRESET, load_config
 from robotmaze.reservoir.network import Esn
@@ -482,7 +482,7 @@ def main() -> int:
         "rows": sorted(only),
     }
     if out is not None:
-        write_json(out, rows)
+        write_result(out, rows)
         print(json.dumps({"written": str(out)}))
     return 0
 
