@@ -8,6 +8,7 @@ command runs, so building the parser imports no scientific library.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from robotmaze.cli.arguments import add_esn_arguments, add_run_arguments, positive_int
@@ -24,6 +25,8 @@ COMMAND = "experiment3"
 RUNS, DATA_SEEDS, DATASET_STEPS, CLOSED_LOOP_STEPS = 10, 1, 100_000, 12_000
 MIXED_PRESET = "mixed"
 TRAINING_MODES, TEST_MODES = "alternate:2-4,cued:2-4", "cued:2-4,alternate:2-4"
+# The figure `--figures` writes (`analysis.mode_states.FIGURE_NAME`; a test checks).
+FIGURE_NAME = "experiment3_mode_states.png"
 
 # Experiment option -> the parsed flag (argparse dest) it comes from.
 OPTION_FLAGS: dict[str, str] = {
@@ -39,14 +42,24 @@ OPTION_FLAGS: dict[str, str] = {
     "robot": "robot",
     "seed": "seed",
     "controls": "controls",
+    "sequences": "sequences",
+    "short_modes": "short_modes",
+    "figures": "figures",
 }
+# The harder tasks' sequences and short spec the help suggests (`experiment3.HARDER_SEQUENCES`
+# and `SHORT_MODES`; a test checks).
+HARDER_SEQUENCES, SHORT_MODES = ("ABAB", "AABB", "random", "runs"), "cued:1-2,alternate:1-2"
 
 
 def options(args: argparse.Namespace) -> Any:
     """`experiment3.Options` from the parsed flags (`OPTION_FLAGS`)."""
     from robotmaze.experiments import experiment3
 
-    return experiment3.Options(**{option: getattr(args, f) for option, f in OPTION_FLAGS.items()})
+    values = {option: getattr(args, f) for option, f in OPTION_FLAGS.items()}
+    values["sequences"] = tuple(values["sequences"])
+    if values["figures"] is not None:
+        values["figures"] = str(values["figures"])
+    return experiment3.Options(**values)
 
 
 @_reports_failed_runs
@@ -54,7 +67,8 @@ def _cmd_experiment3(args: argparse.Namespace) -> int:
     from robotmaze.experiments import engine, experiment3
     from robotmaze.experiments.report_text import format_value
 
-    _check_outputs(args)
+    figures = [] if args.figures is None else [Path(args.figures) / FIGURE_NAME]
+    _check_outputs(args, *figures)
     results = engine.execute(
         experiment3, options(args), out=args.out, rrd=args.rrd, live=_live(args)
     )
@@ -64,11 +78,17 @@ def _cmd_experiment3(args: argparse.Namespace) -> int:
             f"{name}: accuracy {format_value(m['accuracy'])}, {m['runs_at_target']} of "
             f"{m['runs']} runs at >= {results['target_accuracy']}"
         )
+    for task in results["harder"]:
+        print(
+            f"{task['sequence']} under {task['test_modes']}: cues on "
+            f"{format_value(task['cued']['accuracy'])}, cues off "
+            f"{format_value(task['uncued']['accuracy'])}"
+        )
     s = results["switches"]
     print(
         f"{s['total']} switches, {s['followed_within_one_loop']} followed within one loop; "
         f"{results['collision_free_runs']} of {len(results['runs'])} runs without a collision"
-        f"\n{args.out}  {args.rrd}  ({_seconds(results):.0f} s)"
+        f"\n{args.out}  {args.rrd}  {' '.join(map(str, figures))}  ({_seconds(results):.0f} s)"
     )
     return 0
 
@@ -116,6 +136,27 @@ def _add_experiment3(sub: Any) -> None:
         action="store_true",
         help="also train and drive experiment 1's uncued ESN and experiment 2's cued ESN of "
         "each pair under the same schedules (about three times the work)",
+    )
+    p.add_argument(
+        "--sequences",
+        nargs="+",
+        default=(),
+        metavar="SEQ",
+        help="harder tasks: drive each ESN again once per cued sequence (L/R or A/B letters, "
+        f"'random', or 'runs': random runs of 3-4 equal letters), e.g. "
+        f"{' '.join(HARDER_SEQUENCES)}",
+    )
+    p.add_argument(
+        "--short-modes",
+        metavar="SPEC",
+        help="also drive every --sequences task under this spec (short stretches, e.g. "
+        f"{SHORT_MODES})",
+    )
+    p.add_argument(
+        "--figures",
+        type=Path,
+        metavar="DIR",
+        help=f"write the best run's PCA by mode x next decision there ({FIGURE_NAME})",
     )
     _add_outputs(p, COMMAND)
     p.set_defaults(func=_cmd_experiment3)

@@ -12,6 +12,10 @@ its first loop; None: its last decision is wrong, so it never settled). Around e
 (the first decision of a stretch after another) it gives which decisions were right at
 offsets `AROUND_SWITCH` from the switch, so a table can show what a switch costs.
 
+How hard a cued stretch is depends on what it asks against the habit of alternating:
+`cued_repeats` splits the cued decisions into those that ask for the loop just taken again
+(a repeat, against the alternation) and those that ask for the other one.
+
 Pure functions on letter strings: `modes` one letter per decision ("a" alternate, "c" cued,
 `world.modes.MODE_LETTERS`), `letters` the cued letter per decision, `decided` the loops
 taken.
@@ -121,6 +125,34 @@ def score(modes: str, letters: str, decided: str, previous: str = "") -> dict[st
         "switches": max(len(stretches) - 1, 0),
         "stretches": stretches,
         "around_switch": around,
+    }
+
+
+def cued_repeats(modes: str, letters: str, decided: str, previous: str = "") -> dict[str, Any]:
+    """The cued decisions that ask for a repeat of the loop taken just before, and how often
+    each kind was taken right (JSON-ready; the run's first decision, with no loop known
+    before it, counts as neither).
+
+    Returns:
+      repeats, alternations: the number of cued decisions of each kind;
+      repeat_fraction: repeats among both kinds (None without any);
+      repeat_accuracy, alternation_accuracy: fraction right of each kind (None without any).
+    """
+    _check(modes, letters, decided, previous)
+    kinds: dict[str, list[bool]] = {"repeat": [], "alternation": []}
+    for k, last in enumerate([previous, *decided[:-1]][: len(decided)]):
+        if modes[k] == MODE_LETTERS[CUED] and last:
+            kind = "repeat" if letters[k] == last else "alternation"
+            kinds[kind].append(decided[k] == letters[k])
+    both = len(kinds["repeat"]) + len(kinds["alternation"])
+    return {
+        "repeats": len(kinds["repeat"]),
+        "alternations": len(kinds["alternation"]),
+        "repeat_fraction": len(kinds["repeat"]) / both if both else None,
+        "repeat_accuracy": float(np.mean(kinds["repeat"])) if kinds["repeat"] else None,
+        "alternation_accuracy": (
+            float(np.mean(kinds["alternation"])) if kinds["alternation"] else None
+        ),
     }
 
 

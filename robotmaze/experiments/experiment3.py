@@ -13,6 +13,17 @@ stretch the loops it needed to follow the new mode, the decisions around each sw
 collisions. The summary gives, per mode, the runs at or above `TARGET_ACCURACY` with their
 95% Wilson interval.
 
+Where the mode lives (`analysis.mode_states`): the reservoir states of every run's closed
+loop are decoded for the mode and for the next decision in each mode, clustered by mode x
+next decision, and the loops each switch needed are counted; per run under "mode_states",
+pooled in the summary's "mode_states", and (with `figures`) the best run's PCA as a figure.
+
+Harder tasks (`sequences`, `short_modes`): each run's ESN drives again from where its
+training ended, once per cued sequence (`world.modes`: "ABAB", "AABB", "random", "runs",
+...) under the test spec and, with `short_modes`, under that spec too; the summary's
+"harder" tables the accuracies per sequence and spec, with the share of cued decisions
+that ask for a repeat of the loop just taken (what alternating by habit gets wrong).
+
 The experiment (`engine`'s protocol): `Options`, `run`, `summarize` (the results JSON: per
 run in `runs[]` `cued_accuracy`, `uncued_accuracy`, `switches`, `collisions`, ...),
 `markdown` and `write_recording` (the best and the worst run, `experiment3_recording`).
@@ -24,16 +35,19 @@ import dataclasses
 import functools
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from robotmaze.analysis import mode_states
+from robotmaze.analysis.labels import step_labels
 from robotmaze.control import mode_scoring, posed_rollout, rollout
 from robotmaze.control.esn_policy import HEADING_SERIES, esn_closed_loop
-from robotmaze.errors import check_int, check_seed
+from robotmaze.errors import UsageError, check_int, check_seed
 from robotmaze.experiments import jobs, paper
 from robotmaze.experiments.closed_loop import training_sequence
-from robotmaze.experiments.engine import Outcome, completed
+from robotmaze.experiments.engine import Outcome, Writer, completed
 from robotmaze.experiments.experiment2 import CUED_CONFIG
 from robotmaze.experiments.experiment3_recording import write_recording
 from robotmaze.experiments.inputs import cued_config, generate_one
@@ -45,19 +59,30 @@ from robotmaze.learning.progress import OnSteps, StepProgress
 from robotmaze.learning.training import train
 from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, EsnConfig, load_config
 from robotmaze.reservoir.network import Esn
-from robotmaze.world.itinerary import loop_sign
+from robotmaze.world.itinerary import RANDOM, loop_sign
+from robotmaze.world.maze import arena_layout
 from robotmaze.world.modes import (
     CUED,
     DEFAULT_SPEC,
     MODE_LETTERS,
+    RUNS,
     TEST_STREAM,
     ModeSchedule,
+    check_cued_sequence,
     parse_modes,
     with_modes,
 )
 from robotmaze.world.trajectory import DECISION, Trajectory
 
-__all__ = ["Options", "RunResult", "markdown", "run", "summarize", "write_recording"]
+__all__ = [
+    "Options",
+    "RunResult",
+    "extra_outputs",
+    "markdown",
+    "run",
+    "summarize",
+    "write_recording",
+]
 
 MIXED_CONFIG = "mixed"
 TRAINING_MODES = DEFAULT_SPEC  # The tutor dataset's schedule.
@@ -82,6 +107,11 @@ CONTROLS = {
 CONTROL_KEYS = ("cued_accuracy", "uncued_accuracy", "switches", "collisions")
 MODE_SERIES = "mode"  # The trajectory series of the mode: 1 cued, 0 uncued.
 REQUESTED_SERIES = "requested"  # The requested loop at each step: +1 L, -1 R.
+# The harder tasks' cued sequences, by growing complexity (`world.modes`): the suggested
+# `--sequences`; none are driven unless asked for.
+HARDER_SEQUENCES = ("ABAB", "AABB", RANDOM, RUNS)
+SHORT_MODES = "cued:1-2,alternate:1-2"  # The suggested `--short-modes`: stretches of 1-2 loops.
+HARDER_KEYS = ("cued_accuracy", "uncued_accuracy", "switches")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,10 +127,14 @@ class RunResult:
     timings: dict[str, float]
     trajectory: Trajectory | None = None
     controls: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    mode_states: dict[str, Any] | None = None
+    harder: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    mode_view: mode_states.ModeStates | None = None
 
     def without_rollouts(self) -> RunResult:
-        """This run without what only a recording needs (the rollout)."""
-        return dataclasses.replace(self, trajectory=None)
+        """This run without what only a recording or a figure needs (the rollout, the
+        states' projection)."""
+        return dataclasses.replace(self, trajectory=None, mode_view=None)
 
     def to_dict(self) -> dict[str, Any]:
         """The run's row of the results JSON."""
@@ -124,13 +158,16 @@ class RunResult:
             "around_switch": s["around_switch"],
             "open_loop": self.open_loop,
             "controls": self.controls,
+            "mode_states": self.mode_states,
+            "harder": self.harder,
         }
 
 
-def test_schedule(spec: str, seed: int, steps: int) -> ModeSchedule:
+def test_schedule(spec: str, seed: int, steps: int, sequence: str = RANDOM) -> ModeSchedule:
     """The closed loop's schedule for ESN seed `seed`: from the test stream of the seed, so
-    never the training schedule, and the same for every network driven with that seed."""
-    return ModeSchedule.for_steps(spec, seed, steps, stream=TEST_STREAM)
+    never the training schedule, and the same for every network driven with that seed; its
+    cued letters from `sequence` (`world.modes`)."""
+    return ModeSchedule.for_steps(spec, seed, steps, stream=TEST_STREAM, sequence=sequence)
 
 
 def drive_modes(
@@ -143,10 +180,12 @@ def drive_modes(
     perturb: str | None = None,
     seed: int = 0,
     on_steps: OnSteps | None = None,
+    states: np.ndarray | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any], Trajectory]:
     """Lets a trained ESN drive alone from `start` under `schedule` (cues lit only before
     its cued decisions, for an ESN that takes cues). The ESN's state moves on; `on_steps`
-    is told the steps driven.
+    is told the steps driven; `states`, if given ((steps, units)), receives the reservoir
+    state after each step's input (row t: the state that produced step t's heading).
 
     Returns:
       The rollout's summary (with the schedule's `modes` as far as the run got and the
@@ -157,7 +196,13 @@ def drive_modes(
     env, policy = esn_closed_loop(model, robot, start=start, seed=seed, perturb=perturb)
     env = with_modes(env, schedule)
     with StepProgress("closed loop", "", steps, 0.0, progress=False, on_steps=on_steps) as count:
-        log = posed_rollout.run(env, policy, steps, progress=False, observer=count.step)
+
+        def observe(t: int) -> None:
+            count.step(t)
+            if states is not None:
+                states[t] = model.state
+
+        log = posed_rollout.run(env, policy, steps, progress=False, observer=observe)
     summary = rollout.summarize(env, log, seed=seed)
     taken = summary["decisions_taken"]
     summary["modes"] = schedule.to_dict(len(taken))["modes"]
@@ -166,6 +211,7 @@ def drive_modes(
     collided = np.flatnonzero(log.collisions)
     summary["first_collision_step"] = int(collided[0]) if collided.size else None
     previous = env.task.itinerary.previous
+    summary["previous_loop"] = previous  # The loop known before the first decision ("").
     scored = mode_scoring.score(schedule.modes, schedule.letters, taken, previous)
     log.series[HEADING_SERIES] = log.heading_command.copy()
     log.series.update(_request_series(log, schedule, summary["requested"]))
@@ -198,20 +244,40 @@ def run_seed(
     robot: str | None = None,
     keep: bool = False,
     controls: Sequence[tuple[str, Dataset, EsnConfig]] = (),
+    harder: Sequence[tuple[str, str]] = (),
     on_steps: OnSteps | None = None,
 ) -> RunResult:
     """Trains the ESN of `seed` on `data` and lets it drive `steps` steps under the test
-    schedule of `seed`; and each control (name, its tutor data, its config) the same way.
-    `on_steps` is told the reservoir and closed-loop steps (`run_steps` of them)."""
+    schedule of `seed`, its states analysed (`analysis.mode_states`); then again from where
+    training ended for each harder task (cued sequence, spec); and each control (name, its
+    tutor data, its config) the same way as the first. `on_steps` is told the reservoir and
+    closed-loop steps (`run_steps` of them)."""
     started = time.perf_counter()
     model, result = train(data, config, seed, on_steps=on_steps)
     trained = time.perf_counter()
     start = result["extra"]["closed_loop_start"]
     schedule = test_schedule(test_modes, seed, steps)
+    checkpoint = model.checkpoint()
+    states = np.zeros((steps, model.config.units))
     summary, scored, log = drive_modes(
-        model, start, schedule, steps, robot=robot, seed=seed, on_steps=on_steps
+        model, start, schedule, steps, robot=robot, seed=seed, on_steps=on_steps, states=states
     )
     driven = time.perf_counter()
+    view = _mode_states(states, log, summary, scored)
+    del states
+    analysed = time.perf_counter()
+    tasks = []
+    for sequence, spec in harder:
+        if sequence == RANDOM and spec == test_modes:  # The closed loop just driven.
+            task_summary, task_score, task_schedule = summary, scored, schedule
+        else:
+            model.restore(checkpoint)
+            task_schedule = test_schedule(spec, seed, steps, sequence)
+            task_summary, task_score, _ = drive_modes(
+                model, start, task_schedule, steps, robot=robot, seed=seed, on_steps=on_steps
+            )
+        tasks.append(_harder_row(sequence, spec, task_summary, task_score, task_schedule))
+    hardened = time.perf_counter()
     found = {}
     for name, control_data, control_config in controls:
         other, other_result = train(control_data, control_config, seed, on_steps=on_steps)
@@ -235,11 +301,56 @@ def run_seed(
             "fit_s": result["timings"]["fit_seconds"],
             "train_s": trained - started,
             "drive_s": driven - trained,
-            "controls_s": time.perf_counter() - driven,
+            "mode_states_s": analysed - driven,
+            "harder_s": hardened - analysed,
+            "controls_s": time.perf_counter() - hardened,
         },
         trajectory=log if keep else None,
         controls=found,
+        mode_states=view.summary if view is not None else None,
+        harder=tasks,
+        mode_view=view if keep else None,
     )
+
+
+def _mode_states(
+    states: np.ndarray, log: Trajectory, summary: dict[str, Any], scored: dict[str, Any]
+) -> mode_states.ModeStates | None:
+    """The analysis of a closed loop's states (`analysis.mode_states.analyse`), or None
+    when it took no decision or its physics blew up (no states to read after it)."""
+    if not summary["decisions_taken"] or rollout.unstable(log) is not None:
+        return None
+    labels = step_labels(log, arena_layout())
+    return mode_states.analyse(states, log, labels, summary["modes"], scored["stretches"])
+
+
+def _harder_row(
+    sequence: str,
+    spec: str,
+    summary: dict[str, Any],
+    scored: dict[str, Any],
+    schedule: ModeSchedule,
+) -> dict[str, Any]:
+    """One harder task's row: its accuracies, switches and collisions, and how its cued
+    decisions split into repeats and alternations (`mode_scoring.cued_repeats`)."""
+    taken = summary["decisions_taken"]
+    follows = [st["loops_to_follow"] for st in scored["stretches"][1:]]
+    previous = summary["previous_loop"]
+    return {
+        "sequence": sequence,
+        "test_modes": spec,
+        **{key: scored[key] for key in HARDER_KEYS},
+        "switches_followed_within_one_loop": sum(f is not None and f <= 1 for f in follows),
+        "collisions": summary["collisions"],
+        "decisions": taken,
+        "modes": summary["modes"],
+        "letters": schedule.letters[: len(taken)],
+        "marks": scored["marks"],
+        **mode_scoring.cued_repeats(schedule.modes, schedule.letters, taken, previous),
+    }
+    if scored["marks"] and MODE_LETTERS[CUED] != scored.get("first_mode", ""):
+        pass
+    return ""
 
 
 def score(run: RunResult) -> tuple:
@@ -282,6 +393,13 @@ class Options:
       seed: the first data seed and the first ESN seed.
       controls: also train and drive the single-mode networks (`CONTROLS`) of each pair
         under the same schedule, on their own tutor data of the data seed.
+      sequences: the harder tasks' cued sequences (`world.modes.check_cued_sequence`: L/R
+        or A/B letters, "random", "runs"); each run's ESN drives once per sequence under
+        `test_modes` (none: no harder task).
+      short_modes: a second spec the harder tasks are driven under (short stretches,
+        e.g. `SHORT_MODES`), or None.
+      figures: a folder for the best run's mode-states figure
+        (`analysis.mode_states.FIGURE_NAME`), or None for none.
     """
 
     runs: int = DEFAULT_RUNS
@@ -296,17 +414,21 @@ class Options:
     robot: str | None = None
     seed: int = 0
     controls: bool = False
+    sequences: tuple[str, ...] = ()
+    short_modes: str | None = None
+    figures: str | None = None
 
 
 def run(options: Options) -> Outcome[RunResult]:
     """The mixed tutor datasets and the runs, every (data seed, ESN seed) pair.
 
     Raises:
-      UsageError: on a bad mode spec, a config that is not cued, too few steps or counts
-        out of range (all checked before any data is generated).
+      UsageError: on a bad mode spec or sequence, a config that is not cued, too few steps
+        or counts out of range (all checked before any data is generated).
     """
     parse_modes(options.modes)
     parse_modes(options.test_modes)
+    harder = harder_tasks(options)
     runs = check_int(options.runs, "runs", 1, 10_000)
     data_seeds = check_int(options.data_seeds, "data seeds", 1, 1_000)
     seed = check_seed(options.seed)
@@ -338,6 +460,7 @@ def run(options: Options) -> Outcome[RunResult]:
         test_modes=options.test_modes,
         robot=options.robot,
         keep=True,
+        harder=harder,
     )
     found, failed = completed(
         lambda: jobs.run_jobs(
@@ -351,7 +474,13 @@ def run(options: Options) -> Outcome[RunResult]:
             description="ESN runs",
             keep=_kept,
             steps=[
-                run_steps(made[i], options.closed_loop_steps, controls.get(i, ())) for i, _ in pairs
+                run_steps(
+                    made[i],
+                    options.closed_loop_steps,
+                    controls.get(i, ()),
+                    _driven_again(harder, options.test_modes),
+                )
+                for i, _ in pairs
             ],
         )
     )
@@ -365,11 +494,41 @@ def run(options: Options) -> Outcome[RunResult]:
 
 
 def run_steps(
-    data: Dataset, steps: int, controls: Sequence[tuple[str, Dataset, EsnConfig]] = ()
+    data: Dataset,
+    steps: int,
+    controls: Sequence[tuple[str, Dataset, EsnConfig]] = (),
+    harder: int = 0,
 ) -> int:
     """The steps `run_seed` counts: the dataset's reservoir steps and a closed loop, for
-    the mixed ESN and for each control."""
-    return data.steps + steps + sum(control.steps + steps for _, control, _ in controls)
+    the mixed ESN and for each control, and a closed loop for each of `harder` tasks
+    driven anew."""
+    own = data.steps + steps * (1 + harder)
+    return own + sum(control.steps + steps for _, control, _ in controls)
+
+
+def harder_tasks(options: Options) -> list[tuple[str, str]]:
+    """The harder tasks of `options`: (cued sequence, spec) for each of its `sequences`
+    under its `test_modes`, then under its `short_modes` if given.
+
+    Raises:
+      UsageError: on a bad sequence, or `short_modes` without `sequences`.
+    """
+    sequences = list(dict.fromkeys(check_cued_sequence(s) for s in options.sequences))
+    if options.short_modes is not None and not sequences:
+        raise UsageError(
+            f"--short-modes needs --sequences, e.g. --sequences {' '.join(HARDER_SEQUENCES)}"
+        )
+    specs = [options.test_modes]
+    if options.short_modes is not None:
+        parse_modes(options.short_modes)
+        specs.append(options.short_modes)
+    return [(sequence, spec) for spec in specs for sequence in sequences]
+
+
+def _driven_again(tasks: Sequence[tuple[str, str]], test_modes: str) -> int:
+    """How many of `tasks` need a closed loop of their own (not the run's own: "random"
+    under the test spec)."""
+    return sum(not (sequence == RANDOM and spec == test_modes) for sequence, spec in tasks)
 
 
 def clean(row: dict[str, Any]) -> bool:
@@ -439,6 +598,76 @@ def _around(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float | None]
     }
 
 
+def _pooled_mode_states(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The runs' mode-state analyses pooled: per decoding question the mean accuracy from
+    the states and from the inputs (over the runs where it was measured), the mean
+    silhouette per labelling and how many runs each labelling fits best, and per kind of
+    switch the loops needed, pooled over runs."""
+    found = [r["mode_states"] for r in rows if r["mode_states"] is not None]
+    if not found:
+        return {"runs_analysed": 0}
+    decoding = {
+        question: {
+            source: mean_of_scored(f["decoding"][question][source] for f in found)
+            for source in ("states", "inputs")
+        }
+        | {"runs": sum(f["decoding"][question]["states"] is not None for f in found)}
+        for question in found[0]["decoding"]
+    }
+    silhouettes = {
+        name: mean_of_scored(f["clusters"]["silhouette"][name] for f in found)
+        for name in mode_states.LABELLINGS
+    }
+    fits = [f["clusters"]["best_labelling"] for f in found]
+    switching = {}
+    for kind in found[0]["switching"]:
+        loops = [n for f in found for n in f["switching"][kind]["loops_to_follow"]]
+        settled = [n for n in loops if n is not None]
+        switching[kind] = {
+            "histogram": {str(n): settled.count(n) for n in sorted(set(settled))}
+            | {"never": loops.count(None)},
+            "mean_settled": float(np.mean(settled)) if settled else None,
+        }
+    return {
+        "runs_analysed": len(found),
+        "decoding": decoding,
+        "clusters": {
+            "silhouette": silhouettes,
+            "best_labelling": {name: fits.count(name) for name in mode_states.LABELLINGS},
+        },
+        "switching": switching,
+        "split": mode_states.SPLIT,
+    }
+
+
+def _pooled_harder(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per harder task (in the order driven) the rates of both modes over the runs, the
+    mean share of cued repeats and the accuracies on repeats and on alternations, the
+    switches and those followed within one loop, and the runs without a collision."""
+    tasks = [(t["sequence"], t["test_modes"]) for t in rows[0]["harder"]] if rows else []
+    pooled = []
+    for k, (sequence, spec) in enumerate(tasks):
+        found = [r["harder"][k] for r in rows]
+        pooled.append(
+            {
+                "sequence": sequence,
+                "test_modes": spec,
+                "cued": _mode_rate([t["cued_accuracy"] for t in found]),
+                "uncued": _mode_rate([t["uncued_accuracy"] for t in found]),
+                **{
+                    key: mean_of_scored(t[key] for t in found)
+                    for key in ("repeat_fraction", "repeat_accuracy", "alternation_accuracy")
+                },
+                "switches": sum(t["switches"] for t in found),
+                "followed_within_one_loop": sum(
+                    t["switches_followed_within_one_loop"] for t in found
+                ),
+                "collision_free_runs": sum(t["collisions"] == 0 for t in found),
+            }
+        )
+    return pooled
+
+
 def summarize(outcome: Outcome[RunResult]) -> dict[str, Any]:
     """The results JSON of `run`: per mode the rates, per run its row, the switches, and
     which runs the recording shows."""
@@ -459,6 +688,8 @@ def summarize(outcome: Outcome[RunResult]) -> dict[str, Any]:
             "followed_within_one_loop": sum(f is not None and f <= 1 for f in follows),
         },
         "around_switch": _around(rows),
+        "mode_states": _pooled_mode_states(rows),
+        "harder": _pooled_harder(rows),
         "controls": {
             name: {
                 "cued": _mode_rate([r["controls"][name]["cued_accuracy"] for r in present]),
@@ -477,6 +708,8 @@ def summarize(outcome: Outcome[RunResult]) -> dict[str, Any]:
         "closed_loop_steps": options.closed_loop_steps,
         "modes": options.modes,
         "test_modes": options.test_modes,
+        "sequences": list(options.sequences),
+        "short_modes": options.short_modes,
         "target_accuracy": TARGET_ACCURACY,
         "config": outcome.extra["config"].to_dict(),
         "data": [d.metadata for d in outcome.extra["data"]],
@@ -547,7 +780,111 @@ def markdown(results: dict[str, Any]) -> str:
         f"{MODE_LETTERS['cued']} cues on.",
         "",
     ]
+    lines += _mode_states_lines(results["mode_states"])
+    lines += _harder_lines(results["harder"])
     return "\n".join(lines)
+
+
+# What each decoding question of `analysis.mode_states` reads, for the report.
+QUESTIONS = {
+    "mode_in_stem": "mode of the coming decision, stem steps (a cue lit before a cued one)",
+    "mode_cue_dark": "mode of the loop in progress, steps with no cue lit",
+    "next_decision_uncued": "next decision, stem steps before an uncued decision",
+    "next_decision_cued": "next decision, stem steps before a cued decision",
+}
+
+
+def _mode_states_lines(pooled: dict[str, Any]) -> list[str]:
+    """The report's section on where the mode lives (`_pooled_mode_states`)."""
+    lines = ["## Where the mode lives", ""]
+    if not pooled["runs_analysed"]:
+        return [*lines, "No run took a decision: nothing to analyse.", ""]
+    lines += [
+        f"Over {pooled['runs_analysed']} runs, SVM accuracy on loops never trained on "
+        f"({pooled['split']}), from the reservoir states and from the inputs (8 sensors, "
+        "2 cues):",
+        "",
+        "| decoded | states | inputs | runs measured |",
+        "|---|---|---|---|",
+    ]
+    for question, found in pooled["decoding"].items():
+        lines.append(
+            f"| {QUESTIONS.get(question, question)} | {format_value(found['states'])} | "
+            f"{format_value(found['inputs'])} | {found['runs']} |"
+        )
+    clusters = pooled["clusters"]
+    lines += [
+        "",
+        "Stem states clustered (silhouette, full state space; higher: better separated "
+        "clouds; the four groups beat the two decisions only if the mode splits each "
+        "decision's cloud):",
+        "",
+        "| labelling | mean silhouette | runs it fits best |",
+        "|---|---|---|",
+    ]
+    for name, value in clusters["silhouette"].items():
+        lines.append(
+            f"| {name.replace('_', ' ')} | {format_value(value)} | "
+            f"{clusters['best_labelling'][name]} |"
+        )
+    lines += ["", "Loops needed to follow a new stretch (0: right from its first loop):", ""]
+    lines += ["| switch | loops: switches | mean (settled) |", "|---|---|---|"]
+    for kind, found in pooled["switching"].items():
+        counts = ", ".join(f"{n}: {c}" for n, c in found["histogram"].items())
+        lines.append(
+            f"| {kind.replace('_', ' ')} | {counts} | {format_value(found['mean_settled'], 2)} |"
+        )
+    return [*lines, ""]
+
+
+def _harder_lines(pooled: Sequence[dict[str, Any]]) -> list[str]:
+    """The report's table of the harder tasks (`_pooled_harder`), none without any."""
+    if not pooled:
+        return []
+    lines = [
+        "## Harder tasks",
+        "",
+        "The same ESNs driven again from where training ended, the cued letters from a "
+        "sequence (`runs`: random runs of 3-4 equal letters); repeats: the share of cued "
+        "decisions asking for the loop just taken again.",
+        "",
+        "| cued sequence | stretches | cues on | runs at target | repeats | on repeats | "
+        "on alternations | cues off | runs at target | switches followed | "
+        "collision-free runs |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for task in pooled:
+        cued, uncued = task["cued"], task["uncued"]
+        lines.append(
+            f"| `{task['sequence']}` | `{task['test_modes']}` | {format_value(cued['accuracy'])} "
+            f"| {cued['runs_at_target']} of {cued['runs']} | "
+            f"{format_value(task['repeat_fraction'], 2)} | "
+            f"{format_value(task['repeat_accuracy'])} | "
+            f"{format_value(task['alternation_accuracy'])} | "
+            f"{format_value(uncued['accuracy'])} | {uncued['runs_at_target']} of "
+            f"{uncued['runs']} | {task['followed_within_one_loop']} of {task['switches']} | "
+            f"{task['collision_free_runs']} |"
+        )
+    return [*lines, ""]
+
+
+def extra_outputs(
+    outcome: Outcome[RunResult], summary: dict[str, Any], out: Path, rrd: Path
+) -> dict[Path, Writer]:
+    """With `Options.figures`, the best run's mode-states figure in that folder
+    (`analysis.mode_states.FIGURE_NAME`; none when that run was not analysed)."""
+    options: Options = outcome.extra["options"]
+    if options.figures is None or not outcome.runs:
+        return {}
+    top = best(outcome.runs)
+    if top.mode_view is None:
+        return {}
+    title = f"Experiment 3, data seed {top.data_seed}, seed {top.seed}"
+    return {
+        Path(options.figures) / mode_states.FIGURE_NAME: lambda path: mode_states.write_figure(
+            top.mode_view, path, title
+        )
+    }
 
 
 def _rate_row(label: str, m: dict[str, Any]) -> str:

@@ -20,6 +20,16 @@ another in the order given, the list repeated until the run ends. "alternate:2-4
 and the cued letters come from two streams of the seed, so the same spec and seed always
 give the same schedule.
 
+The cued letters may instead come from a named sequence (`draw`'s `sequence`, checked by
+`check_cued_sequence`): "random" (`RANDOM`, the default) draws every decision's letter at
+random as above; a string of L/R (or A/B) letters such as "ABAB" or "AABB" is read in order
+by the cued decisions, the j-th cued decision of the run asking for its j-th letter (the
+sequence continues from one cued stretch to the next, and repeats); "runs" (`RUNS`) is a
+random sequence made of runs of `RUN_LOOPS` equal letters, the run lengths and the first
+letter drawn from a third stream of the seed. A named sequence changes the letters of the
+cued decisions only: the uncued ones keep their random letters (used before any loop is
+known), and the stretches are the same.
+
 `ModalItinerary` is the `Itinerary` that follows a schedule; `with_modes` puts one in an
 environment built by `task.load`.
 """
@@ -34,7 +44,7 @@ import numpy as np
 from dm_control.rl import control
 
 from robotmaze.errors import UsageError, abbreviate, check_seed
-from robotmaze.world.itinerary import LEFT, NUM_CUES, RIGHT, Itinerary
+from robotmaze.world.itinerary import LEFT, NUM_CUES, RANDOM, RIGHT, Itinerary, parse_sequence
 from robotmaze.world.task import EightMaze
 
 ALTERNATE, CUED = "alternate", "cued"
@@ -51,7 +61,9 @@ MIN_LOOP_STEPS = 200
 # SeedSequence stream keys: the stretch lengths and the cued letters come from different
 # streams of the seed, and a tutor dataset's schedule (`DATA_STREAM`) from other streams than
 # a closed loop's (`TEST_STREAM`), so a test never repeats the training schedule.
-_LENGTH_STREAM, _LETTER_STREAM = 31, 32
+_LENGTH_STREAM, _LETTER_STREAM, _RUNS_STREAM = 31, 32, 33
+RUNS = "runs"  # The sequence word for random runs of `RUN_LOOPS` equal letters.
+RUN_LOOPS = (3, 4)  # The shortest and longest run of such a sequence [loops], ends included.
 DATA_STREAM, TEST_STREAM = 0, 1
 _STRETCH = re.compile(r"^\s*([a-z]+)\s*:\s*(\d+)\s*(?:-\s*(\d+))?\s*$")
 
@@ -105,6 +117,33 @@ def parse_modes(spec: str) -> tuple[StretchSpec, ...]:
     return tuple(stretches)
 
 
+def check_cued_sequence(sequence: str) -> str:
+    """`sequence` normalised: "random" (`RANDOM`), "runs" (`RUNS`) or its L/R letters.
+
+    Raises:
+      UsageError: for anything else (`itinerary.parse_sequence`'s message, naming the words).
+    """
+    word = sequence.strip().lower()
+    if word in (RANDOM, RUNS):
+        return word
+    try:
+        return parse_sequence(sequence)
+    except UsageError as error:
+        raise UsageError(f"{error} or the words {RANDOM} or {RUNS}") from None
+
+
+def runs_sequence(seed: int, stream: int, length: int) -> str:
+    """`length` letters in runs of `RUN_LOOPS` equal letters, the letter changing at each
+    run: the first letter and every run's length drawn from the `_RUNS_STREAM` of `seed`."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, stream, _RUNS_STREAM]))
+    letter = LEFT if rng.integers(0, 2) else RIGHT
+    letters = ""
+    while len(letters) < length:
+        letters += letter * int(rng.integers(RUN_LOOPS[0], RUN_LOOPS[1] + 1))
+        letter = alternation_request(letter)
+    return letters[:length]
+
+
 def alternation_request(last: str) -> str:
     """The loop an uncued decision asks for after `last` was taken: the other one."""
     return RIGHT if last == LEFT else LEFT
@@ -122,6 +161,7 @@ class ModeSchedule:
       letters: one L/R letter per decision, drawn at random: what a cued decision asks
         for (and an uncued one before any loop is known).
       stream: the seed's stream it was drawn from (`DATA_STREAM`, `TEST_STREAM`).
+      sequence: where the cued letters come from (`check_cued_sequence`, module docstring).
     """
 
     spec: str
@@ -129,6 +169,7 @@ class ModeSchedule:
     modes: str
     letters: str
     stream: int = DATA_STREAM
+    sequence: str = RANDOM
 
     def __post_init__(self) -> None:
         if not self.modes or len(self.modes) != len(self.letters):
@@ -138,14 +179,25 @@ class ModeSchedule:
 
     @classmethod
     def draw(
-        cls, spec: str, seed: int, decisions: int, *, stream: int = DATA_STREAM
+        cls,
+        spec: str,
+        seed: int,
+        decisions: int,
+        *,
+        stream: int = DATA_STREAM,
+        sequence: str = RANDOM,
     ) -> ModeSchedule:
-        """The schedule of `decisions` decisions that `spec`, `seed` and `stream` give.
+        """The schedule of `decisions` decisions that `spec`, `seed` and `stream` give, its
+        cued letters from `sequence` (module docstring).
 
         Stretch k has the mode of the spec's item k modulo its length and a length drawn
         uniformly from that item's loops; the last stretch is cut at `decisions`.
+
+        Raises:
+          UsageError: on a bad spec or sequence.
         """
         stretches = parse_modes(spec)
+        sequence = check_cued_sequence(sequence)
         seed = check_seed(seed)
         if decisions < 1:
             raise ValueError("a schedule needs at least one decision")
@@ -159,15 +211,24 @@ class ModeSchedule:
             k += 1
         drawn = np.random.default_rng(np.random.SeedSequence([seed, stream, _LETTER_STREAM]))
         letters = "".join(LEFT if b else RIGHT for b in drawn.integers(0, 2, size=decisions))
+        modes = modes[:decisions]
+        if sequence != RANDOM:
+            letters = _with_cued_letters(letters, modes, sequence, seed, stream)
         normalised = ",".join(str(s) for s in stretches)
-        return cls(normalised, seed, "".join(modes[:decisions]), letters, stream)
+        return cls(normalised, seed, "".join(modes), letters, stream, sequence)
 
     @classmethod
     def for_steps(
-        cls, spec: str, seed: int, steps: int, *, stream: int = DATA_STREAM
+        cls,
+        spec: str,
+        seed: int,
+        steps: int,
+        *,
+        stream: int = DATA_STREAM,
+        sequence: str = RANDOM,
     ) -> ModeSchedule:
         """`draw` for a run of `steps` control steps: more decisions than it can take."""
-        return cls.draw(spec, seed, steps // MIN_LOOP_STEPS + 1, stream=stream)
+        return cls.draw(spec, seed, steps // MIN_LOOP_STEPS + 1, stream=stream, sequence=sequence)
 
     def mode(self, k: int) -> str:
         """The mode ("alternate" or "cued") of decision k (0-based)."""
@@ -196,8 +257,8 @@ class ModeSchedule:
 
     def to_dict(self, decisions: int) -> dict[str, Any]:
         """The schedule as far as a run got (`decisions` taken), JSON-ready: what a dataset's
-        metadata stores."""
-        return {
+        metadata stores; "sequence" only when the cued letters are not the random ones."""
+        found = {
             "spec": self.spec,
             "seed": self.seed,
             "stream": self.stream,
@@ -205,6 +266,23 @@ class ModeSchedule:
             "letters": "".join(self.letters[k % len(self.letters)] for k in range(decisions)),
             "stretches": [list(s) for s in self.stretches(decisions)],
         }
+        if self.sequence != RANDOM:
+            found["sequence"] = self.sequence
+        return found
+
+
+def _with_cued_letters(
+    letters: str, modes: list[str], sequence: str, seed: int, stream: int
+) -> str:
+    """`letters` with those of the cued decisions replaced, in order, by `sequence`'s
+    (a checked sequence other than "random": L/R letters, or "runs")."""
+    cued = [k for k, m in enumerate(modes) if m == MODE_LETTERS[CUED]]
+    if sequence == RUNS:
+        sequence = runs_sequence(seed, stream, max(len(cued), 1))
+    replaced = list(letters)
+    for j, k in enumerate(cued):
+        replaced[k] = sequence[j % len(sequence)]
+    return "".join(replaced)
 
 
 @dataclasses.dataclass
