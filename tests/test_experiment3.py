@@ -1,6 +1,6 @@
 """Experiment 3: one cued ESN under a schedule of mode switches, end to end at a tiny size
-(a 300-unit ESN on 6,000 mixed tutor steps, 2,500 closed-loop steps; about 20 s), and the
-command's flags."""
+(a 300-unit ESN on 6,000 mixed tutor steps, 2,500 closed-loop steps, once more for a
+harder task; about 25 s), and the command's flags."""
 
 import argparse
 import dataclasses
@@ -8,6 +8,7 @@ import json
 
 import pytest
 
+from robotmaze.analysis import mode_states
 from robotmaze.cli import experiment3 as command
 from robotmaze.control import mode_scoring
 from robotmaze.errors import UsageError
@@ -43,6 +44,11 @@ def test_every_flag_builds_one_option_and_the_defaults_agree():
         if field.name != "workers":
             assert getattr(built, field.name) == field.default, field.name
     assert str(parser.parse_args([]).out).startswith("runs/")
+    assert command.HARDER_SEQUENCES == experiment3.HARDER_SEQUENCES
+    assert command.SHORT_MODES == experiment3.SHORT_MODES
+    assert command.FIGURE_NAME == mode_states.FIGURE_NAME
+    harder = command.options(parser.parse_args(["--sequences", "ABAB", "runs", "--figures", "f"]))
+    assert harder.sequences == ("ABAB", "runs") and harder.figures == "f"
 
 
 def test_the_mixed_preset_is_a_cued_network_trained_plainly():
@@ -67,6 +73,9 @@ def test_the_test_schedule_is_not_the_training_one():
         ({"modes": "sometimes:2"}, "MODE"),
         ({"config": "uncued"}, "not cued"),
         ({"steps": 100}, "--steps"),
+        ({"sequences": ("ABX",)}, "random or runs"),
+        ({"short_modes": "cued:1"}, "needs --sequences"),
+        ({"sequences": ("AABB",), "short_modes": "cued"}, "MODE:N"),
     ],
 )
 def test_bad_options_are_refused_before_any_work(change, match):
@@ -86,6 +95,8 @@ def executed(tmp_path_factory):
         modes="alternate:1-2,cued:1-2",
         test_modes="cued:1-2,alternate:1-2",
         config=str(config),
+        sequences=("random", "AABB"),
+        figures=str(folder / "figures"),
     )
     out = folder / "experiment3.json"
     summary = engine.execute(experiment3, options, out=out, rrd=folder / "experiment3.rrd")
@@ -107,6 +118,32 @@ def test_the_results_name_both_modes_per_run(executed):
     markdown = out.with_suffix(".md").read_text()
     assert "cues on (sequence)" in markdown and run["marks"] in markdown
     assert out.with_suffix(".rrd").stat().st_size > 0
+
+
+def test_the_harder_tasks_and_the_mode_states_are_reported(executed):
+    summary, out = executed
+    (run,) = summary["runs"]
+    random, aabb = run["harder"]
+    assert (random["sequence"], aabb["sequence"]) == ("random", "LLRR")
+    assert all(t["test_modes"] == "cued:1-2,alternate:1-2" for t in run["harder"])
+    # "random" under the test spec is the run's own closed loop.
+    for key in ("cued_accuracy", "uncued_accuracy", "switches", "collisions", "marks"):
+        assert random[key] == run[key]
+    cued = "".join(c for c, m in zip(aabb["letters"], aabb["modes"], strict=True) if m == "c")
+    assert cued == ("LLRR" * 10)[: len(cued)]
+    assert aabb["repeats"] + aabb["alternations"] <= aabb["modes"].count("c")
+    assert [t["sequence"] for t in summary["harder"]] == ["random", "LLRR"]
+    assert summary["harder"][1]["cued"]["runs"] == 1
+    markdown = out.with_suffix(".md").read_text()
+    assert "## Harder tasks" in markdown and "`LLRR`" in markdown
+    assert "## Where the mode lives" in markdown
+    figure = out.parent / "figures" / mode_states.FIGURE_NAME
+    analysed = run["mode_states"] is not None
+    assert summary["mode_states"]["runs_analysed"] == int(analysed)
+    assert figure.exists() == analysed
+    if analysed:
+        assert set(run["mode_states"]["decoding"]) == set(experiment3.QUESTIONS)
+        assert run["mode_states"]["clusters"]["space"].startswith("full")
 
 
 def _run(seed: int, modes: str, decided: str, collisions: int = 0) -> experiment3.RunResult:

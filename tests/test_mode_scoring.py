@@ -69,3 +69,21 @@ def test_bad_strings_are_refused():
         mode_scoring.score("a", "L", "LR")
     with pytest.raises(ValueError, match="a/c"):
         mode_scoring.score("ax", "LL", "LR")
+
+
+def test_cued_decisions_split_into_repeats_and_alternations():
+    # Previous R; cued asks R (repeat, taken R: right), L (alternation after R, taken R:
+    # wrong), then uncued (ignored), then cued R after L (alternation, taken R: right).
+    found = mode_scoring.cued_repeats("ccac", "RLLR", "RRLR", previous="R")
+    assert found == {
+        "repeats": 1,
+        "alternations": 2,
+        "repeat_fraction": 1 / 3,
+        "repeat_accuracy": 1.0,
+        "alternation_accuracy": 0.5,
+    }
+    # The first decision, with no loop known before it, is neither kind.
+    unknown = mode_scoring.cued_repeats("cc", "LL", "LR")
+    assert (unknown["repeats"], unknown["alternations"]) == (1, 0)
+    assert unknown["repeat_accuracy"] == 0.0
+    assert mode_scoring.cued_repeats("aa", "LL", "LR")["repeat_fraction"] is None

@@ -1,5 +1,6 @@
 """Mode schedules and the mixed tutor datasets: schedule, labels, cues and tutor walls."""
 
+import re
 import subprocess
 import sys
 
@@ -11,7 +12,7 @@ from robotmaze.errors import UsageError
 from robotmaze.learning import dataset
 from robotmaze.learning.dataset import Dataset
 from robotmaze.world.maze import TUTOR_WALLS
-from robotmaze.world.modes import ModeSchedule, StretchSpec, parse_modes
+from robotmaze.world.modes import ModeSchedule, StretchSpec, check_cued_sequence, parse_modes
 
 STEPS = 5000  # About 13 loops: several stretches of 1 to 3 loops.
 SPEC = "alternate:1-3,cued:1-3"
@@ -163,3 +164,48 @@ def test_generate_cli_writes_a_mixed_dataset(tmp_path):
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert bad.returncode == 2 and "often:2" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_default_cued_letters_are_the_random_stream_unchanged():
+    """Without a sequence the letters are those the letter stream always gave, for every
+    decision, and naming "random" changes nothing."""
+    for spec, seed, stream in [("alternate:2-4,cued:2-4", 0, 0), ("cued:2-4,alternate:2-4", 3, 1)]:
+        default = ModeSchedule.draw(spec, seed, 60, stream=stream)
+        drawn = np.random.default_rng(np.random.SeedSequence([seed, stream, 32]))
+        expected = "".join("L" if b else "R" for b in drawn.integers(0, 2, size=60))
+        assert default.letters == expected
+        assert ModeSchedule.draw(spec, seed, 60, stream=stream, sequence="random") == default
+        assert "sequence" not in default.to_dict(60)
+
+
+def test_a_named_sequence_is_read_by_the_cued_decisions_in_order():
+    default = ModeSchedule.draw("alternate:1-3,cued:1-3", 5, 80)
+    aabb = ModeSchedule.draw("alternate:1-3,cued:1-3", 5, 80, sequence="aabb")
+    assert aabb.modes == default.modes and aabb.sequence == "LLRR"
+    cued = [k for k, m in enumerate(aabb.modes) if m == "c"]
+    # The sequence continues across cued stretches; uncued decisions keep their letters.
+    assert "".join(aabb.letters[k] for k in cued) == ("LLRR" * 80)[: len(cued)]
+    for k, m in enumerate(aabb.modes):
+        if m == "a":
+            assert aabb.letters[k] == default.letters[k]
+    assert aabb.to_dict(10)["sequence"] == "LLRR"
+    assert ModeSchedule.draw("cued:4", 5, 8, sequence="ABAB").letters == "LRLRLRLR"
+
+
+def test_runs_are_random_runs_of_three_to_four_equal_letters():
+    schedule = ModeSchedule.draw("cued:5,alternate:2", 9, 400, sequence="runs")
+    cued = "".join(c for c, m in zip(schedule.letters, schedule.modes, strict=True) if m == "c")
+    lengths = [len(m.group()) for m in re.finditer(r"L+|R+", cued)]
+    assert len(lengths) > 20
+    assert set(lengths[:-1]) == {3, 4}  # The last run is cut at the schedule's end.
+    other = ModeSchedule.draw("cued:5,alternate:2", 10, 400, sequence="runs")
+    assert other.letters != schedule.letters  # Drawn from the seed.
+
+
+def test_bad_cued_sequences_are_refused():
+    assert check_cued_sequence(" Random ") == "random" and check_cued_sequence("RUNS") == "runs"
+    for bad in ("", "ABC", "often"):
+        with pytest.raises(UsageError, match="random or runs"):
+            check_cued_sequence(bad)
+    with pytest.raises(UsageError, match="random or runs"):
+        ModeSchedule.draw("cued:2", 0, 4, sequence="LXR")
