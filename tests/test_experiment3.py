@@ -142,7 +142,7 @@ def test_the_harder_tasks_and_the_mode_states_are_reported(executed):
     assert summary["mode_states"]["runs_analysed"] == int(analysed)
     assert figure.exists() == analysed
     if analysed:
-        assert set(run["mode_states"]["decoding"]) == set(experiment3.QUESTIONS)
+        assert set(run["mode_states"]["decoding"]) == set(mode_states.QUESTIONS)
         assert run["mode_states"]["clusters"]["space"].startswith("full")
 
 

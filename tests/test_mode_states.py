@@ -65,7 +65,8 @@ def test_four_separate_groups_are_found_and_decoded_from_the_states():
     assert silhouette["mode_x_decision"] > silhouette["decision"]
     assert min(clusters["centroid_distance_over_spread"].values()) > 1.0
     decoding = found.summary["decoding"]
-    for question in mode_states_questions():
+    assert set(decoding) == set(mode_states.QUESTIONS)
+    for question in mode_states.QUESTIONS:
         assert decoding[question]["states"] == 1.0, question
     # The inputs tell the mode and the decision where a cue is lit, not the uncued decision.
     assert decoding["mode_in_stem"]["inputs"] == 1.0
@@ -74,10 +75,6 @@ def test_four_separate_groups_are_found_and_decoded_from_the_states():
     assert decoding["next_decision_uncued"]["labels"] == {"L": 36, "R": 36}
     assert found.projection.shape == (labels.steps, 3) and found.in_stem.sum() == 16 * 9
     assert set(found.groups[labels.labelled]) == set(mode_states.GROUPS)
-
-
-def mode_states_questions() -> tuple[str, ...]:
-    return ("mode_in_stem", "mode_cue_dark", "next_decision_uncued", "next_decision_cued")
 
 
 def test_a_mode_that_does_not_move_the_states_leaves_two_groups():

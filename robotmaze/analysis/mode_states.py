@@ -63,6 +63,13 @@ CLASSIFIER = "svm"
 CUE_DARK_STRIDE_STEPS = 10
 SPLIT = f"GroupKFold over loops (whole loops held out), {CLASSIFIER}, pooled accuracy"
 LABELLINGS = ("decision", "mode", "mode_x_decision")
+# The decoding questions (module docstring): what each decodes, from which steps.
+QUESTIONS = {
+    "mode_in_stem": "mode of the coming decision, stem steps (a cue lit before a cued one)",
+    "mode_cue_dark": "mode of the loop in progress, steps with no cue lit",
+    "next_decision_uncued": "next decision, stem steps before an uncued decision",
+    "next_decision_cued": "next decision, stem steps before a cued decision",
+}
 # The four groups: mode letter + next decision ("aL": an uncued L, "cR": a cued R).
 GROUPS = tuple(f"{MODE_LETTERS[m]}{d}" for m in (ALTERNATE, CUED) for d in DECISIONS)
 GROUP_COLORS = {"aL": "tab:blue", "aR": "tab:orange", "cL": "navy", "cR": "firebrick"}

@@ -88,7 +88,8 @@ def _cmd_experiment3(args: argparse.Namespace) -> int:
     print(
         f"{s['total']} switches, {s['followed_within_one_loop']} followed within one loop; "
         f"{results['collision_free_runs']} of {len(results['runs'])} runs without a collision"
-        f"\n{args.out}  {args.rrd}  {' '.join(map(str, figures))}  ({_seconds(results):.0f} s)"
+        f"\n{args.out}  {args.rrd}  {' '.join(str(f) for f in figures if f.exists())}  "
+        f"({_seconds(results):.0f} s)"
     )
     return 0
 

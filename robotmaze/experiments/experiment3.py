@@ -42,6 +42,7 @@ import numpy as np
 
 from robotmaze.analysis import mode_states
 from robotmaze.analysis.labels import step_labels
+from robotmaze.analysis.mode_states import ModeStates
 from robotmaze.control import mode_scoring, posed_rollout, rollout
 from robotmaze.control.esn_policy import HEADING_SERIES, esn_closed_loop
 from robotmaze.errors import UsageError, check_int, check_seed
@@ -127,14 +128,14 @@ class RunResult:
     timings: dict[str, float]
     trajectory: Trajectory | None = None
     controls: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
-    mode_states: dict[str, Any] | None = None
+    state_analysis: dict[str, Any] | None = None
     harder: list[dict[str, Any]] = dataclasses.field(default_factory=list)
-    mode_view: mode_states.ModeStates | None = None
+    state_view: ModeStates | None = None
 
     def without_rollouts(self) -> RunResult:
         """This run without what only a recording or a figure needs (the rollout, the
         states' projection)."""
-        return dataclasses.replace(self, trajectory=None, mode_view=None)
+        return dataclasses.replace(self, trajectory=None, state_view=None)
 
     def to_dict(self) -> dict[str, Any]:
         """The run's row of the results JSON."""
@@ -158,7 +159,7 @@ class RunResult:
             "around_switch": s["around_switch"],
             "open_loop": self.open_loop,
             "controls": self.controls,
-            "mode_states": self.mode_states,
+            "mode_states": self.state_analysis,
             "harder": self.harder,
         }
 
@@ -307,15 +308,15 @@ def run_seed(
         },
         trajectory=log if keep else None,
         controls=found,
-        mode_states=view.summary if view is not None else None,
+        state_analysis=view.summary if view is not None else None,
         harder=tasks,
-        mode_view=view if keep else None,
+        state_view=view if keep else None,
     )
 
 
 def _mode_states(
     states: np.ndarray, log: Trajectory, summary: dict[str, Any], scored: dict[str, Any]
-) -> mode_states.ModeStates | None:
+) -> ModeStates | None:
     """The analysis of a closed loop's states (`analysis.mode_states.analyse`), or None
     when it took no decision or its physics blew up (no states to read after it)."""
     if not summary["decisions_taken"] or rollout.unstable(log) is not None:
@@ -785,15 +786,6 @@ def markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-# What each decoding question of `analysis.mode_states` reads, for the report.
-QUESTIONS = {
-    "mode_in_stem": "mode of the coming decision, stem steps (a cue lit before a cued one)",
-    "mode_cue_dark": "mode of the loop in progress, steps with no cue lit",
-    "next_decision_uncued": "next decision, stem steps before an uncued decision",
-    "next_decision_cued": "next decision, stem steps before a cued decision",
-}
-
-
 def _mode_states_lines(pooled: dict[str, Any]) -> list[str]:
     """The report's section on where the mode lives (`_pooled_mode_states`)."""
     lines = ["## Where the mode lives", ""]
@@ -809,8 +801,9 @@ def _mode_states_lines(pooled: dict[str, Any]) -> list[str]:
     ]
     for question, found in pooled["decoding"].items():
         lines.append(
-            f"| {QUESTIONS.get(question, question)} | {format_value(found['states'])} | "
-            f"{format_value(found['inputs'])} | {found['runs']} |"
+            f"| {mode_states.QUESTIONS.get(question, question)} | "
+            f"{format_value(found['states'])} | {format_value(found['inputs'])} | "
+            f"{found['runs']} |"
         )
     clusters = pooled["clusters"]
     lines += [
@@ -877,12 +870,12 @@ def extra_outputs(
     if options.figures is None or not outcome.runs:
         return {}
     top = best(outcome.runs)
-    if top.mode_view is None:
+    if top.state_view is None:
         return {}
     title = f"Experiment 3, data seed {top.data_seed}, seed {top.seed}"
     return {
         Path(options.figures) / mode_states.FIGURE_NAME: lambda path: mode_states.write_figure(
-            top.mode_view, path, title
+            top.state_view, path, title
         )
     }
 
