@@ -112,7 +112,7 @@ def cross_validated(
     features: np.ndarray, labels: np.ndarray, groups: np.ndarray
 ) -> tuple[float | None, str]:
     """The SVM's accuracy on loops it never saw (`GroupKFold` over `groups`, `CV_FOLDS`
-    splits or one per loop if fewer), and "" ; or None and why it cannot be measured (fewer
+    splits or one per loop if fewer) and ""; or None and why it cannot be measured (fewer
     than two loops, or a training fold holding one label only)."""
     unique = np.unique(groups)
     if unique.size < 2:

@@ -790,7 +790,7 @@ def _mode_states_lines(pooled: dict[str, Any]) -> list[str]:
     """The report's section on where the mode lives (`_pooled_mode_states`)."""
     lines = ["## Where the mode lives", ""]
     if not pooled["runs_analysed"]:
-        return [*lines, "No run took a decision: nothing to analyse.", ""]
+        return [*lines, "No run was analysed (none took a decision with stable physics).", ""]
     lines += [
         f"Over {pooled['runs_analysed']} runs, SVM accuracy on loops never trained on "
         f"({pooled['split']}), from the reservoir states and from the inputs (8 sensors, "
