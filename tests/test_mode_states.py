@@ -24,14 +24,18 @@ def _labels(decided: str) -> StepLabels:
     return StepLabels(next_decision, loop, loop_index, in_stem, np.zeros(steps))
 
 
-def _run(by_mode: bool, seed: int = 0) -> tuple[np.ndarray, Trajectory, StepLabels]:
+def _run(
+    by_mode: bool, seed: int = 0, uncued_apart: bool = True
+) -> tuple[np.ndarray, Trajectory, StepLabels]:
     """States at one of four centres (mode x next decision) or two (the next decision
-    alone, `by_mode` False), plus noise; random sensors; the cue of a cued decision lit in
-    the stem before it."""
+    alone, `by_mode` False), plus noise (without `uncued_apart`, the two uncued centres
+    nearly one); random sensors; the cue of a cued decision lit in the stem before it."""
     rng = np.random.default_rng(seed)
     labels = _labels(DECIDED)
     coming, _ = mode_states.step_modes(labels, MODES)
     centres = {g: rng.normal(size=20) * 4 for g in mode_states.GROUPS}
+    if not uncued_apart:
+        centres["aR"] = centres["aL"] + 0.3
     keys = [
         f"{c if by_mode else 'a'}{d}" if d else "aL"
         for c, d in zip(coming, labels.next_decision, strict=True)
@@ -75,6 +79,13 @@ def test_four_separate_groups_are_found_and_decoded_from_the_states():
     assert decoding["next_decision_uncued"]["labels"] == {"L": 36, "R": 36}
     assert found.projection.shape == (labels.steps, 3) and found.in_stem.sum() == 16 * 9
     assert set(found.groups[labels.labelled]) == set(mode_states.GROUPS)
+
+
+def test_uncued_states_close_together_make_three_groups_of_what_the_cue_shows():
+    states, log, labels = _run(by_mode=True, uncued_apart=False)
+    clusters = mode_states.analyse(states, log, labels, MODES, []).summary["clusters"]
+    assert clusters["best_labelling"] == "cue_shown"
+    assert clusters["centroid_distance_over_spread"]["aL-aR"] < 1.0
 
 
 def test_a_mode_that_does_not_move_the_states_leaves_two_groups():

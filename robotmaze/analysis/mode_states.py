@@ -16,7 +16,8 @@ read three ways:
   before an uncued and before a cued decision (the first needs a memory of the last loop,
   the second only the cue).
 - *clusters* of the stem states by mode x next decision (four groups) against the two
-  decisions alone and the two modes alone, measured by the silhouette (below) in the full
+  decisions alone, the two modes alone and what the cue shows (three groups: dark, L, R:
+  the uncued decisions together), measured by the silhouette (below) in the full
   reservoir space, and the distance between the four groups' centroids over their spread.
 - *switching*: how many loops the network needed to follow each new stretch
   (`control.mode_scoring.loops_to_follow`), per kind of switch.
@@ -62,7 +63,7 @@ CLASSIFIER = "svm"
 # steps are nearly the same state, and an SVM on all ~10,000 would take minutes).
 CUE_DARK_STRIDE_STEPS = 10
 SPLIT = f"GroupKFold over loops (whole loops held out), {CLASSIFIER}, pooled accuracy"
-LABELLINGS = ("decision", "mode", "mode_x_decision")
+LABELLINGS = ("decision", "mode", "cue_shown", "mode_x_decision")
 # The decoding questions (module docstring): what each decodes, from which steps.
 QUESTIONS = {
     "mode_in_stem": "mode of the coming decision, stem steps (a cue lit before a cued one)",
@@ -144,11 +145,12 @@ def _question(
 
 
 def _clusters(states: np.ndarray, group: np.ndarray) -> dict[str, Any]:
-    """Silhouettes of the three labellings of the stem states, and the four groups'
-    centroid distances over their pooled spread (the module docstring)."""
+    """Silhouettes of the `LABELLINGS` of the stem states, and the four groups' centroid
+    distances over their pooled spread (the module docstring)."""
     labellings = {
         "decision": np.array([g[1] for g in group]),
         "mode": np.array([g[0] for g in group]),
+        "cue_shown": np.array([g if g[0] == MODE_LETTERS[CUED] else g[0] for g in group]),
         "mode_x_decision": group,
     }
     silhouettes = {
