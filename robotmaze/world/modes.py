@@ -158,8 +158,9 @@ class ModeSchedule:
       seed: the seed it was drawn from.
       modes: one `MODE_LETTERS` letter per decision ("aaacc..."); past its end the
         schedule repeats.
-      letters: one L/R letter per decision, drawn at random: what a cued decision asks
-        for (and an uncued one before any loop is known).
+      letters: one L/R letter per decision: what a cued decision asks for (drawn at
+        random, or from `sequence`), and an uncued one before any loop is known (drawn
+        at random).
       stream: the seed's stream it was drawn from (`DATA_STREAM`, `TEST_STREAM`).
       sequence: where the cued letters come from (`check_cued_sequence`, module docstring).
     """
