@@ -11,6 +11,7 @@ import numpy as np
 
 from robotmaze.recording import panels
 from robotmaze.recording import rollout_log as recording
+from robotmaze.recording.rollout_views import MAZE_SIZE_M
 from robotmaze.recording.streams import Live
 from robotmaze.world.task import load
 
@@ -34,18 +35,11 @@ def write_recording(
     layout, model = env.task.layout, env.physics.model.ptr
     top, bottom, data = best(outcome.runs), worst(outcome.runs), outcome.extra["data"]
     train_steps = results["config"]["train_steps"]
-    views = [
-        recording.rollout_view(
-            "best", maze_size=layout.size, name=f"best run (seed {top.seed})", scene=True
-        ),
-        recording.rollout_view(
-            "worst", maze_size=layout.size, name=f"worst run (seed {bottom.seed})", scene=True
-        ),
-        panels.time_series_view("open loop (best run)", "/open_loop"),
-        panels.text_view("results", "/results"),
-    ]
     with recording.recording_file(
-        str(path), recording.blueprint(*views), recording_name="experiment 1", live=live
+        str(path),
+        experiment1_blueprint(top.seed, bottom.seed, maze_size=layout.size),
+        recording_name="experiment 1",
+        live=live,
     ) as rec:
         for prefix, run in (("best", top), ("worst", bottom)):
             summary = run.closed_loop
@@ -65,3 +59,22 @@ def write_recording(
         for name, values in series.items():
             panels.log_series(rec, f"open_loop/{name}", steps, values, name)
         panels.log_markdown(rec, "results", markdown(results))
+
+
+def experiment1_blueprint(
+    best_seed: int, worst_seed: int, *, maze_size: tuple[float, float] = MAZE_SIZE_M
+) -> Any:
+    """The recording's tabs: the best and the worst run (seeds `best_seed`, `worst_seed`;
+    the map and the 3D scene of a maze of `maze_size` (width, height) [m], the time series),
+    the best run's open loop, the results table. Built from these alone, so that the layout
+    can be drawn (and digested) without running the experiment."""
+    return recording.blueprint(
+        recording.rollout_view(
+            "best", maze_size=maze_size, name=f"best run (seed {best_seed})", scene=True
+        ),
+        recording.rollout_view(
+            "worst", maze_size=maze_size, name=f"worst run (seed {worst_seed})", scene=True
+        ),
+        panels.time_series_view("open loop (best run)", "/open_loop"),
+        panels.text_view("results", "/results"),
+    )

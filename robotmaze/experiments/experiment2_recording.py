@@ -5,12 +5,13 @@ recording."""
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from typing import TYPE_CHECKING, Any
 
 from robotmaze.experiments.report_text import format_value
 from robotmaze.recording import panels
 from robotmaze.recording import rollout_log as recording
+from robotmaze.recording.rollout_views import MAZE_SIZE_M
 from robotmaze.recording.streams import Live
 from robotmaze.world.itinerary import RANDOM
 from robotmaze.world.maze import MazeLayout
@@ -53,16 +54,49 @@ FIGURE_7_TAB = "cued ESN: ABAB and random (figure 7)"
 
 
 def _pair(
-    run: RunResult, layout: MazeLayout, names: Sequence[str], title: str, scene: bool = False
+    rollouts: Collection[str],
+    maze_size: tuple[float, float],
+    names: Sequence[str],
+    title: str,
+    scene: bool = False,
 ) -> Any:
-    """Side-by-side sequence views of the rollouts of `names` that were kept, or None."""
-    present = [n for n in names if n in run.trajectories]
+    """Side-by-side sequence views of those of `names` that are among `rollouts`, or None."""
+    present = [n for n in names if n in rollouts]
     if not present:
         return None
     return panels.horizontal(
-        *(recording.sequence_view(n, maze_size=layout.size, name=n, scene=scene) for n in present),
+        *(recording.sequence_view(n, maze_size=maze_size, name=n, scene=scene) for n in present),
         name=title,
     )
+
+
+def experiment2_blueprint(
+    sequences: Sequence[str],
+    rollouts: Collection[str],
+    *,
+    maze_size: tuple[float, float] = MAZE_SIZE_M,
+) -> Any:
+    """The recording's tabs: figure 7 (ABAB and random), the cued ESN against the uncued
+    control on AABB, the cued ESN's other `sequences` (the requested ones, in their order),
+    the results table; each sequence tab shows those of its rollouts ("cued/SEQ",
+    "uncued/SEQ") that are among `rollouts` (the recorded ones), the maps of a maze of
+    `maze_size` (width, height) [m] in 3D too; a tab with none is left out. Built from
+    these alone, so that the layout can be drawn (and digested) without running the
+    experiment."""
+    others = [f"cued/{n}" for n in sequences if n not in ("ABAB", RANDOM, "AABB")]
+    tabs = [
+        _pair(rollouts, maze_size, ["cued/ABAB", f"cued/{RANDOM}"], FIGURE_7_TAB, True),
+        _pair(
+            rollouts,
+            maze_size,
+            ["cued/AABB", "uncued/AABB"],
+            "AABB: cued ESN vs uncued control",
+            True,
+        ),
+        _pair(rollouts, maze_size, others, "cued ESN: other sequences", True),
+        panels.text_view("results", "/results"),
+    ]
+    return recording.blueprint(*(t for t in tabs if t is not None))
 
 
 def write_recording(
@@ -80,16 +114,9 @@ def write_recording(
     env = load(outcome.extra["robot"])
     layout, model = env.task.layout, env.physics.model.ptr
     run = best(outcome.runs)
-    others = [f"cued/{n}" for n in summary["sequences"] if n not in ("ABAB", RANDOM, "AABB")]
-    tabs = [
-        _pair(run, layout, ["cued/ABAB", f"cued/{RANDOM}"], FIGURE_7_TAB, True),
-        _pair(run, layout, ["cued/AABB", "uncued/AABB"], "AABB: cued ESN vs uncued control", True),
-        _pair(run, layout, others, "cued ESN: other sequences", True),
-        panels.text_view("results", "/results"),
-    ]
     with recording.recording_file(
         str(path),
-        recording.blueprint(*(t for t in tabs if t is not None)),
+        experiment2_blueprint(summary["sequences"], run.trajectories, maze_size=layout.size),
         recording_name="experiment 2",
         live=live,
     ) as rec:
