@@ -12,10 +12,10 @@ of the blueprint it was made with (`blueprint_digest`: a canonical form of the b
 objects, without their random ids), so that `tests/test_screenshots.py` fails when the
 code's blueprint changes and the screenshot is not remade.
 
-The experiments' recordings (experiment1, experiment2, study) take minutes to make and
-their blueprints are built from their results inside `robotmaze.experiments`; their
-entries hold no digest until a builder callable without results exists there
-(`BUILDERS`).
+The experiments' recordings (experiment1, experiment2, study) take minutes to make, at a
+small size. Their blueprints depend on a few facts of the run (the best run's seed, the
+sequences recorded, the PCA cloud's corners): `BUILDERS` builds each from the facts its
+recipe's run produces, with the experiments' own blueprint functions.
 """
 
 from __future__ import annotations
@@ -25,7 +25,9 @@ import dataclasses
 import enum
 import hashlib
 import json
+import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -39,6 +41,10 @@ DOCS = ROOT / "docs"
 MANIFEST = DOCS / "screenshots.json"
 SHOT = ROOT / "scripts" / "screenshot.py"
 WINDOW_SIZE = "1600x1000"
+APPLICATION_ID = "robotmaze"  # The recordings' (`recording.streams.recording_file`).
+# Numbers of a recorded blueprint (camera positions [m or PCA units], shares) that differ by
+# less than this, relatively and absolutely, are the same layout.
+LAYOUT_TOLERANCE = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,30 +65,45 @@ class Recipe:
     cost: str = "seconds"
 
 
+def _words(command: str) -> tuple[str, ...]:
+    return tuple(command.split())
+
+
+# The experiments' recipes run at a small size (a picture shows the layout, not the
+# numbers): 50,000 tutor steps (the default configs train on 45,000), two ESNs (one cued
+# in experiment 2), closed loops of 2,500 steps, the study's analysis on 3,600 steps and
+# its paper's-training row on the uncued config (so those runs are not made twice).
+SMALL_RUN = "--steps 50000 --closed-loop-steps 2500"
 RECIPES = {
     "tutor": Recipe(
-        "tutor_recording.png", ("rollout", "--steps", "3000", "--rrd", "{rrd}", "--quiet"), 1500
+        "tutor_recording.png", _words("rollout --steps 3000 --rrd {rrd} --quiet"), 1500
     ),
     "scene3d": Recipe(
         "scene3d_recording.png",
-        ("rollout", "--robot", "heavy", "--steps", "1600", "--rrd", "{rrd}", "--quiet"),
+        _words("rollout --robot heavy --steps 1600 --rrd {rrd} --quiet"),
         1500,
     ),
     "experiment1": Recipe(
         "experiment1_recording.png",
-        ("experiment1", "--rrd", "{rrd}", "--out", "{tmp}/experiment1.json"),
+        _words(
+            f"experiment1 {SMALL_RUN} --runs 2 --analysis-steps 0 "
+            "--rrd {rrd} --out {tmp}/experiment1.json"
+        ),
         2000,
         "minutes",
     ),
     "experiment2": Recipe(
         "experiment2_recording.png",
-        ("experiment2", "--rrd", "{rrd}", "--out", "{tmp}/experiment2.json"),
+        _words(f"experiment2 {SMALL_RUN} --runs 1 --rrd {{rrd}} --out {{tmp}}/experiment2.json"),
         2000,
         "minutes",
     ),
     "study": Recipe(
         "study_recording.png",
-        ("study", "--rrd", "{rrd}", "--out", "{tmp}/study.json", "--quiet"),
+        _words(
+            f"study {SMALL_RUN} --runs 2 --cued-runs 1 --analysis-steps 3600 "
+            "--paper-config uncued_blend --rrd {rrd} --out {tmp}/study.json --quiet"
+        ),
         1200,
         "minutes",
     ),
@@ -102,14 +123,59 @@ def _rollout_blueprint(robot: str) -> Callable[[], Any]:
     return build
 
 
-# name -> the blueprint its recording opens with, built without running anything; None
-# where the blueprint can only be built from an experiment's results.
-BUILDERS: dict[str, Callable[[], Any] | None] = {
+def _experiment1_blueprint() -> Any:
+    """The blueprint of the recipe's experiment 1: its best run is seed 0, its worst seed 1
+    (both alternate; seed 0 has the lower NRMSE), on the reference robot."""
+    from robotmaze.experiments import experiment1_recording
+
+    return experiment1_recording.experiment1_blueprint(0, 1, robot="reference")
+
+
+def _experiment2_blueprint() -> Any:
+    """The blueprint of the recipe's experiment 2: the default sequences, every rollout
+    recorded (the cued ESN's and the uncued control's), on the reference robot."""
+    from robotmaze.experiments import experiment2, experiment2_recording
+
+    rollouts = [
+        *(f"cued/{n}" for n in experiment2.DEFAULT_SEQUENCES),
+        *(f"uncued/{n}" for n in experiment2.DEFAULT_CONTROL_SEQUENCES),
+    ]
+    return experiment2_recording.experiment2_blueprint(
+        experiment2.DEFAULT_SEQUENCES, rollouts, robot="reference"
+    )
+
+
+# The (min, max) corners of the PCA projection of the recipe's study, rounded to 0.1: they
+# place the PCA view's camera.
+STUDY_PCA_CLOUD = ((-0.0, -0.0, -0.0), (0.0, 0.0, 0.0))
+
+
+def _study_blueprint() -> Any:
+    """The blueprint of the recipe's study: its sequences (the cued ESN's) and the control
+    sequences (the uncued ESN's), the 3D scenes on the reference robot, the PCA camera on
+    `STUDY_PCA_CLOUD`."""
+    import numpy as np
+
+    from robotmaze.experiments import study, study_recording
+    from robotmaze.recording.rollout_views import MAZE_SIZE_M
+
+    rollouts = sorted(
+        [*(f"cued/{n}" for n in study.SEQUENCES), *(f"uncued/{n}" for n in study.CONTROL_SEQUENCES)]
+    )
+    cloud = (np.array(STUDY_PCA_CLOUD[0]), np.array(STUDY_PCA_CLOUD[1]))
+    return study_recording.study_blueprint(
+        MAZE_SIZE_M, cloud, rollouts, scene=True, robot="reference"
+    )
+
+
+# name -> the blueprint its recording opens with, built without running anything (for the
+# experiments, from the layout their recipe's run produces).
+BUILDERS: dict[str, Callable[[], Any]] = {
     "tutor": _rollout_blueprint("reference"),
     "scene3d": _rollout_blueprint("heavy"),
-    "experiment1": None,
-    "experiment2": None,
-    "study": None,
+    "experiment1": _experiment1_blueprint,
+    "experiment2": _experiment2_blueprint,
+    "study": _study_blueprint,
 }
 
 
@@ -147,9 +213,84 @@ def blueprint_digest(blueprint: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def digests() -> dict[str, str | None]:
-    """Each screenshot's blueprint digest from the code as it is (None: no builder)."""
-    return {name: None if b is None else blueprint_digest(b()) for name, b in BUILDERS.items()}
+def digests() -> dict[str, str]:
+    """Each screenshot's blueprint digest from the code as it is."""
+    return {name: blueprint_digest(build()) for name, build in BUILDERS.items()}
+
+
+_ID = re.compile(r"^(?:(container|view)/)?([0-9a-f]{8}(?:-[0-9a-f]{4}){3}-[0-9a-f]{12})$")
+_PANELS = ("/viewport", "/time_panel", "/blueprint_panel", "/selection_panel")
+# The blueprint store's index and row-id columns, not the layout.
+_NOT_LAYOUT = re.compile(r"^(blueprint|log_time|rerun\..*)$")
+
+
+def recorded_layout(path: Path) -> dict[str, Any]:
+    """The blueprint stored in the .rrd or .rbl file at `path` as a tree: the viewport, its
+    containers and views (each with its properties), the panels, with the references by
+    random id replaced by what they refer to, so that two files are equal here when their
+    layouts are."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    entities: dict[str, dict[str, Any]] = {}
+    for entry in reader.blueprints():
+        for chunk in reader.store(store=entry).stream():
+            batch = chunk.to_record_batch()
+            last = {n: batch.column(n).to_pylist()[-1] for n in batch.schema.names}
+            props = {k: v for k, v in last.items() if not _NOT_LAYOUT.match(k)}
+            entities.setdefault(chunk.entity_path, {}).update(props)
+
+    def node(kind: str, ident: str) -> dict[str, Any]:
+        root = f"/{kind}/{ident}"
+        found: dict[str, Any] = {"kind": kind, **resolved(entities.get(root, {}))}
+        for name, props in sorted(entities.items()):
+            if name.startswith(root + "/"):  # The view's properties (eye, axes, ...).
+                found[name.removeprefix(root + "/")] = resolved(props)
+        return found
+
+    def resolved(value: Any) -> Any:
+        if isinstance(value, list) and len(value) == 16 and all(isinstance(b, int) for b in value):
+            value = str(uuid.UUID(bytes=bytes(value)))  # An id stored as its 16 bytes.
+        if isinstance(value, str) and (match := _ID.match(value)):
+            kinds = [match.group(1)] if match.group(1) else ["container", "view"]
+            for kind in kinds:
+                if f"/{kind}/{match.group(2)}" in entities:
+                    return node(kind, match.group(2))
+            return None
+        if isinstance(value, list):
+            return [resolved(v) for v in value]
+        if isinstance(value, dict):
+            return {k: resolved(v) for k, v in value.items()}
+        return value
+
+    return {name: resolved(entities[name]) for name in _PANELS if name in entities}
+
+
+def same_layout(a: Any, b: Any, tolerance: float = LAYOUT_TOLERANCE) -> bool:
+    """Whether two `recorded_layout` trees are equal, numbers within `tolerance` (relative
+    and absolute)."""
+    if isinstance(a, float | int) and isinstance(b, float | int) and not isinstance(a, bool):
+        return math.isclose(a, b, rel_tol=tolerance, abs_tol=tolerance)
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same_layout(a[k], b[k], tolerance) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(
+            same_layout(x, y, tolerance) for x, y in zip(a, b, strict=True)
+        )
+    return a == b
+
+
+def check_recorded(name: str, rrd: Path, tmp: Path) -> None:
+    """Fails unless the recording at `rrd` opens with the blueprint `BUILDERS[name]` builds
+    (the digest noted is then the picture's)."""
+    rbl = tmp / f"{name}.rbl"
+    BUILDERS[name]().save(APPLICATION_ID, str(rbl))
+    if not same_layout(recorded_layout(rrd), recorded_layout(rbl)):
+        raise SystemExit(
+            f"{name}: the recipe's recording has another layout than BUILDERS[{name!r}] "
+            "builds (a seed, a sequence or the PCA cloud of the run changed?): make the "
+            "builder describe the recipe's run"
+        )
 
 
 def read_manifest() -> dict[str, dict[str, Any]]:
@@ -166,16 +307,16 @@ def remake(name: str, manifest: dict[str, dict[str, Any]]) -> None:
         words = [w.format(rrd=rrd, tmp=tmp) for w in recipe.command]
         print(f"{name}: robotmaze {' '.join(words)}", flush=True)
         subprocess.run([*robotmaze, *words], check=True, cwd=tmp)
+        check_recorded(name, rrd, Path(tmp))
         out = DOCS / recipe.png
         shot = [sys.executable, str(SHOT), str(rrd), "--step", str(recipe.step)]
         subprocess.run([*shot, "--out", str(out), "--window-size", WINDOW_SIZE], check=True)
-    builder = BUILDERS[name]
     manifest[name] = {
         "png": recipe.png,
         "command": "robotmaze " + " ".join(recipe.command),
         "step": recipe.step,
         "window_size": WINDOW_SIZE,
-        "blueprint_sha256": blueprint_digest(builder()) if builder is not None else None,
+        "blueprint_sha256": blueprint_digest(BUILDERS[name]()),
     }
 
 

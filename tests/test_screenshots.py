@@ -41,11 +41,8 @@ def test_every_screenshot_has_a_recipe_and_an_entry():
 
 @pytest.mark.parametrize("name", sorted(screenshots.RECIPES))
 def test_the_screenshot_was_made_with_the_blueprint_in_the_code(name):
-    builder = screenshots.BUILDERS[name]
-    if builder is None:
-        pytest.xfail(f"{name}'s blueprint is built from its results in robotmaze.experiments")
     made_with = MANIFEST[name]["blueprint_sha256"]
-    assert made_with == screenshots.blueprint_digest(builder()), (
+    assert made_with == screenshots.blueprint_digest(screenshots.BUILDERS[name]()), (
         f"docs/{MANIFEST[name]['png']} was made with another blueprint than the code's: "
         f"run python scripts/screenshots.py {name}"
     )
@@ -60,6 +57,49 @@ def test_the_digest_sees_layout_changes_and_ignores_random_ids():
     assert digest(rollout_views.rollout_blueprint(scene=False)) != base
     assert digest(rollout_views.rollout_blueprint(scene=True, robot="heavy")) != base
     assert digest(rollout_views.rollout_blueprint(scene=True, maze_size=(3.0, 5.5))) != base
+
+
+def test_every_recipe_is_a_command_the_parser_takes(tmp_path):
+    from robotmaze.cli import build_parser
+
+    parser = build_parser()
+    for name, recipe in screenshots.RECIPES.items():
+        words = [w.format(rrd=tmp_path / f"{name}.rrd", tmp=tmp_path) for w in recipe.command]
+        args = parser.parse_args(words)
+        assert str(args.rrd) == str(tmp_path / f"{name}.rrd")
+
+
+def test_a_recorded_layout_is_the_blueprint_saved_whatever_its_ids(tmp_path):
+    from robotmaze.recording import rollout_views
+
+    def layout(name, **options):
+        path = tmp_path / f"{name}.rbl"
+        rollout_views.rollout_blueprint(**options).save(screenshots.APPLICATION_ID, str(path))
+        return screenshots.recorded_layout(path)
+
+    base = layout("a", scene=True, robot="heavy")
+    tree = json.dumps(base)
+    assert "sensors (1 = nothing in range)" in tree and "chassis_visual" in tree
+    assert screenshots.same_layout(base, layout("b", scene=True, robot="heavy"))
+    assert not screenshots.same_layout(base, layout("c", scene=True, robot="reference"))
+    assert not screenshots.same_layout(base, layout("d", scene=True, robot="heavy",
+                                                     maze_size=(3.0, 5.5)))  # fmt: skip
+    # Numbers (bounds, camera, shares) equal within the tolerance are the same layout.
+    tolerance = screenshots.LAYOUT_TOLERANCE
+    assert _scaled(base, 1 + tolerance / 10) != base
+    assert screenshots.same_layout(base, _scaled(base, 1 + tolerance / 10))
+    assert not screenshots.same_layout(base, _scaled(base, 1 + tolerance * 10))
+
+
+def _scaled(tree, factor):
+    """`tree` with every float multiplied by `factor`."""
+    if isinstance(tree, float):
+        return tree * factor
+    if isinstance(tree, list):
+        return [_scaled(v, factor) for v in tree]
+    if isinstance(tree, dict):
+        return {k: _scaled(v, factor) for k, v in tree.items()}
+    return tree
 
 
 def test_the_screenshots_are_small_pngs():

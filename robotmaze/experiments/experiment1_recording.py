@@ -37,7 +37,9 @@ def write_recording(
     train_steps = results["config"]["train_steps"]
     with recording.recording_file(
         str(path),
-        experiment1_blueprint(top.seed, bottom.seed, maze_size=layout.size),
+        experiment1_blueprint(
+            top.seed, bottom.seed, maze_size=layout.size, robot=recording.robot_in(model)
+        ),
         recording_name="experiment 1",
         live=live,
     ) as rec:
@@ -62,18 +64,27 @@ def write_recording(
 
 
 def experiment1_blueprint(
-    best_seed: int, worst_seed: int, *, maze_size: tuple[float, float] = MAZE_SIZE_M
+    best_seed: int,
+    worst_seed: int,
+    *,
+    maze_size: tuple[float, float] = MAZE_SIZE_M,
+    robot: str | None = None,
 ) -> Any:
     """The recording's tabs: the best and the worst run (seeds `best_seed`, `worst_seed`;
-    the map and the 3D scene of a maze of `maze_size` (width, height) [m], the time series),
-    the best run's open loop, the results table. Built from these alone, so that the layout
-    can be drawn (and digested) without running the experiment."""
+    the map and the 3D scene of a maze of `maze_size` (width, height) [m], its camera
+    following `robot` if named, and the time series), the best run's open loop, the
+    results table. Built from these alone, so that the layout can be drawn (and digested)
+    without running the experiment."""
     return recording.blueprint(
-        recording.rollout_view(
-            "best", maze_size=maze_size, name=f"best run (seed {best_seed})", scene=True
-        ),
-        recording.rollout_view(
-            "worst", maze_size=maze_size, name=f"worst run (seed {worst_seed})", scene=True
+        *(
+            recording.rollout_view(
+                prefix,
+                maze_size=maze_size,
+                name=f"{prefix} run (seed {seed})",
+                scene=True,
+                robot=robot,
+            )
+            for prefix, seed in (("best", best_seed), ("worst", worst_seed))
         ),
         panels.time_series_view("open loop (best run)", "/open_loop"),
         panels.text_view("results", "/results"),

@@ -58,14 +58,18 @@ def _pair(
     maze_size: tuple[float, float],
     names: Sequence[str],
     title: str,
-    scene: bool = False,
+    robot: str | None = None,
 ) -> Any:
-    """Side-by-side sequence views of those of `names` that are among `rollouts`, or None."""
+    """Side-by-side sequence views (with the 3D scene, following `robot` if named) of those
+    of `names` that are among `rollouts`, or None."""
     present = [n for n in names if n in rollouts]
     if not present:
         return None
     return panels.horizontal(
-        *(recording.sequence_view(n, maze_size=maze_size, name=n, scene=scene) for n in present),
+        *(
+            recording.sequence_view(n, maze_size=maze_size, name=n, scene=True, robot=robot)
+            for n in present
+        ),
         name=title,
     )
 
@@ -75,25 +79,26 @@ def experiment2_blueprint(
     rollouts: Collection[str],
     *,
     maze_size: tuple[float, float] = MAZE_SIZE_M,
+    robot: str | None = None,
 ) -> Any:
     """The recording's tabs: figure 7 (ABAB and random), the cued ESN against the uncued
     control on AABB, the cued ESN's other `sequences` (the requested ones, in their order),
     the results table; each sequence tab shows those of its rollouts ("cued/SEQ",
     "uncued/SEQ") that are among `rollouts` (the recorded ones), the maps of a maze of
-    `maze_size` (width, height) [m] in 3D too; a tab with none is left out. Built from
-    these alone, so that the layout can be drawn (and digested) without running the
-    experiment."""
+    `maze_size` (width, height) [m] in 3D too (the camera following `robot` if named); a
+    tab with none is left out. Built from these alone, so that the layout can be drawn
+    (and digested) without running the experiment."""
     others = [f"cued/{n}" for n in sequences if n not in ("ABAB", RANDOM, "AABB")]
     tabs = [
-        _pair(rollouts, maze_size, ["cued/ABAB", f"cued/{RANDOM}"], FIGURE_7_TAB, True),
+        _pair(rollouts, maze_size, ["cued/ABAB", f"cued/{RANDOM}"], FIGURE_7_TAB, robot),
         _pair(
             rollouts,
             maze_size,
             ["cued/AABB", "uncued/AABB"],
             "AABB: cued ESN vs uncued control",
-            True,
+            robot,
         ),
-        _pair(rollouts, maze_size, others, "cued ESN: other sequences", True),
+        _pair(rollouts, maze_size, others, "cued ESN: other sequences", robot),
         panels.text_view("results", "/results"),
     ]
     return recording.blueprint(*(t for t in tabs if t is not None))
@@ -116,7 +121,12 @@ def write_recording(
     run = best(outcome.runs)
     with recording.recording_file(
         str(path),
-        experiment2_blueprint(summary["sequences"], run.trajectories, maze_size=layout.size),
+        experiment2_blueprint(
+            summary["sequences"],
+            run.trajectories,
+            maze_size=layout.size,
+            robot=recording.robot_in(model),
+        ),
         recording_name="experiment 2",
         live=live,
     ) as rec:

@@ -44,9 +44,10 @@ def write_recording(
     cloud = (projection.min(axis=0), projection.max(axis=0))
     trajectories = {**best_cued.trajectories, **best.control_trajectories}
     scene = found.model is not None
+    robot = recording.robot_in(found.model) if scene else None
     with recording.recording_file(
         path,
-        study_blueprint(layout.size, cloud, sorted(trajectories), scene=scene),
+        study_blueprint(layout.size, cloud, sorted(trajectories), scene=scene, robot=robot),
         recording_name="study",
         live=live,
     ) as rec:
@@ -71,7 +72,11 @@ def write_recording(
 
 
 def _sequences_tab(
-    maze_size: tuple[float, float], rollouts: Sequence[str], name: str, scene: bool = False
+    maze_size: tuple[float, float],
+    rollouts: Sequence[str],
+    name: str,
+    scene: bool = False,
+    robot: str | None = None,
 ) -> Any:
     return panels.horizontal(
         *(
@@ -80,6 +85,7 @@ def _sequences_tab(
                 maze_size=maze_size,
                 name=p.replace("/", " ESN, "),
                 scene=scene,
+                robot=robot,
             )
             for p in rollouts
         ),
@@ -93,10 +99,15 @@ def study_blueprint(
     rollouts: Sequence[str],
     *,
     scene: bool = False,
+    robot: str | None = None,
 ) -> Any:
     """Tabs: experiment 1 (the map with robot and rays, the sensors, the ESN against the
     tutor, the PCA cloud with the live state, the decoding), experiment 2 (each requested
-    sequence: the map with the cue band, x and y, requested against taken), the report."""
+    sequence: the map with the cue band, x and y, requested against taken), the report,
+    and the analysed run's rollout. `cloud` is the PCA projection's (min, max) corners,
+    `rollouts` experiment 2's recorded ones ("cued/SEQ", "uncued/SEQ"); with `scene` the
+    maps are in 3D too, the camera following `robot` if named. Built from these alone, so
+    that the layout can be drawn (and digested) without running the study."""
     exp1 = panels.horizontal(
         panels.vertical(
             recording.map_view("experiment1/run", maze_size=maze_size, name="uncued ESN alone"),
@@ -122,12 +133,14 @@ def study_blueprint(
     others = [p for p in rollouts if p not in shown]
     tabs = [
         exp1,
-        _sequences_tab(maze_size, shown, "experiment 2: cues make it explicit", scene),
+        _sequences_tab(maze_size, shown, "experiment 2: cues make it explicit", scene, robot),
         panels.text_view("report", "/results"),
     ]
     if others:
-        tabs.append(_sequences_tab(maze_size, others, "experiment 2: more sequences", scene))
+        tabs.append(_sequences_tab(maze_size, others, "experiment 2: more sequences", scene, robot))
     tabs.append(
-        recording.rollout_view("experiment1/run", maze_size=maze_size, name="rollout", scene=scene)
+        recording.rollout_view(
+            "experiment1/run", maze_size=maze_size, name="rollout", scene=scene, robot=robot
+        )
     )
     return recording.blueprint(*tabs)

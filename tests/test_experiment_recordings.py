@@ -1,0 +1,88 @@
+"""The layouts of the experiments' recordings (experiment 1, experiment 2, the study), built
+from a description of the run alone: their tabs, and 3D views that follow the robot."""
+
+import numpy as np
+import rerun.blueprint as rrb
+
+from robotmaze.experiments import experiment1_recording, experiment2_recording, study_recording
+from robotmaze.recording.rollout_views import chassis_path
+
+ROBOT = "heavy"
+
+
+def _tabs(blueprint) -> list[str]:
+    return [tab.name for tab in blueprint.root_container.contents]
+
+
+def _views(part):
+    """Every view under a blueprint, container or view."""
+    if isinstance(part, rrb.Blueprint):
+        yield from _views(part.root_container)
+    elif isinstance(part, rrb.Container):
+        for child in part.contents:
+            yield from _views(child)
+    else:
+        yield part
+
+
+def _tracked(view) -> str | None:
+    """The entity a 3D view's camera follows, or None."""
+    eye = view.properties.get("EyeControls3D")
+    for batch in eye.as_component_batches() if eye is not None else ():
+        if "tracking_entity" in str(batch.component_descriptor()):
+            return batch.as_arrow_array().to_pylist()[0]
+    return None
+
+
+def _follow_the_robot(blueprint, robot: str = ROBOT) -> None:
+    scenes = [v for v in _views(blueprint) if isinstance(v, rrb.Spatial3DView)]
+    assert scenes
+    for view in scenes:
+        if str(view.origin).endswith("/scene"):  # The PCA cloud is a 3D view too.
+            prefix = str(view.origin).removesuffix("/scene")
+            assert _tracked(view) == chassis_path(prefix, robot), view.name
+
+
+def test_experiment1_tabs_name_the_seeds_and_its_scenes_follow_the_robot():
+    blueprint = experiment1_recording.experiment1_blueprint(3, 7, robot=ROBOT)
+    tabs = ["best run (seed 3)", "worst run (seed 7)", "open loop (best run)", "results"]
+    assert _tabs(blueprint) == tabs
+    _follow_the_robot(blueprint)
+    without = experiment1_recording.experiment1_blueprint(3, 7)
+    assert not any(_tracked(v) for v in _views(without) if isinstance(v, rrb.Spatial3DView))
+
+
+def test_experiment2_shows_the_recorded_rollouts_in_the_requested_order():
+    sequences = ["ABBA", "ABAB", "BBAA", "random"]
+    rollouts = ["cued/BBAA", "cued/random", "cued/ABBA", "cued/ABAB"]
+    blueprint = experiment2_recording.experiment2_blueprint(sequences, rollouts, robot=ROBOT)
+    figure7, others, results = blueprint.root_container.contents
+    assert figure7.name == experiment2_recording.FIGURE_7_TAB
+    assert [v.name for v in figure7.contents] == ["cued/ABAB", "cued/random"]
+    assert [v.name for v in others.contents] == ["cued/ABBA", "cued/BBAA"]  # Requested order.
+    assert results.name == "results"  # No AABB tab: neither ESN drove it.
+    _follow_the_robot(blueprint)
+    with_control = experiment2_recording.experiment2_blueprint(
+        ["AABB"], ["cued/AABB", "uncued/AABB"], robot=ROBOT
+    )
+    assert _tabs(with_control) == ["AABB: cued ESN vs uncued control", "results"]
+
+
+def test_the_study_scenes_follow_the_robot_and_the_pca_camera_frames_the_cloud():
+    cloud = (np.array([-2.0, -1.0, -0.5]), np.array([2.0, 1.0, 0.5]))
+    rollouts = ["cued/AABB", "cued/random", "uncued/AABB"]
+    blueprint = study_recording.study_blueprint(
+        (3.0, 5.0), cloud, rollouts, scene=True, robot=ROBOT
+    )
+    assert _tabs(blueprint) == [
+        "experiment 1: memory without cues",
+        "experiment 2: cues make it explicit",
+        "report",
+        "rollout",
+    ]
+    _follow_the_robot(blueprint)
+    (pca,) = [v for v in _views(blueprint) if str(v.origin) == "/experiment1/reservoir"]
+    eye = {str(b.component_descriptor()): b.as_arrow_array().to_pylist()
+           for b in pca.properties["EyeControls3D"].as_component_batches()}  # fmt: skip
+    (look,) = [v for k, v in eye.items() if "look_target" in k]
+    np.testing.assert_allclose(look[0], [0.0, 0.0, 0.0])  # The cloud's centre.
