@@ -28,6 +28,7 @@ import json
 import math
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -145,9 +146,9 @@ def _experiment2_blueprint() -> Any:
     )
 
 
-# The (min, max) corners of the PCA projection of the recipe's study, rounded to 0.1: they
-# place the PCA view's camera.
-STUDY_PCA_CLOUD = ((-0.0, -0.0, -0.0), (0.0, 0.0, 0.0))
+# The (min, max) corners of the PCA projection of the recipe's study (its best uncued run,
+# seed 0, analysed over 3,600 steps), to 4 digits: they place the PCA view's camera.
+STUDY_PCA_CLOUD = ((-7.693, -5.048, -2.496), (5.461, 5.768, 6.153))
 
 
 def _study_blueprint() -> Any:
@@ -266,18 +267,29 @@ def recorded_layout(path: Path) -> dict[str, Any]:
     return {name: resolved(entities[name]) for name in _PANELS if name in entities}
 
 
-def same_layout(a: Any, b: Any, tolerance: float = LAYOUT_TOLERANCE) -> bool:
-    """Whether two `recorded_layout` trees are equal, numbers within `tolerance` (relative
-    and absolute)."""
+def layout_difference(a: Any, b: Any, where: str = "", tolerance: float = LAYOUT_TOLERANCE) -> str:
+    """Where two `recorded_layout` trees first differ, and how ("" if nowhere), numbers
+    compared within `tolerance` (relative and absolute)."""
     if isinstance(a, float | int) and isinstance(b, float | int) and not isinstance(a, bool):
-        return math.isclose(a, b, rel_tol=tolerance, abs_tol=tolerance)
+        close = math.isclose(a, b, rel_tol=tolerance, abs_tol=tolerance)
+        return "" if close else f"{where}: {a!r} != {b!r}"
     if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(same_layout(a[k], b[k], tolerance) for k in a)
+        if a.keys() != b.keys():
+            return f"{where}: keys {sorted(a.keys() ^ b.keys())}"
+        found = (layout_difference(a[k], b[k], f"{where}/{k}", tolerance) for k in a)
+        return next((d for d in found if d), "")
     if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(
-            same_layout(x, y, tolerance) for x, y in zip(a, b, strict=True)
-        )
-    return a == b
+        if len(a) != len(b):
+            return f"{where}: {len(a)} != {len(b)} items"
+        pairs = enumerate(zip(a, b, strict=True))
+        found = (layout_difference(x, y, f"{where}[{i}]", tolerance) for i, (x, y) in pairs)
+        return next((d for d in found if d), "")
+    return "" if a == b else f"{where}: {a!r} != {b!r}"
+
+
+def same_layout(a: Any, b: Any, tolerance: float = LAYOUT_TOLERANCE) -> bool:
+    """Whether two `recorded_layout` trees are equal, numbers within `tolerance`."""
+    return not layout_difference(a, b, tolerance=tolerance)
 
 
 def check_recorded(name: str, rrd: Path, tmp: Path) -> None:
@@ -285,11 +297,12 @@ def check_recorded(name: str, rrd: Path, tmp: Path) -> None:
     (the digest noted is then the picture's)."""
     rbl = tmp / f"{name}.rbl"
     BUILDERS[name]().save(APPLICATION_ID, str(rbl))
-    if not same_layout(recorded_layout(rrd), recorded_layout(rbl)):
+    difference = layout_difference(recorded_layout(rrd), recorded_layout(rbl))
+    if difference:
         raise SystemExit(
             f"{name}: the recipe's recording has another layout than BUILDERS[{name!r}] "
-            "builds (a seed, a sequence or the PCA cloud of the run changed?): make the "
-            "builder describe the recipe's run"
+            f"builds (recorded != built at {difference}): make the builder describe the "
+            "recipe's run"
         )
 
 
@@ -297,9 +310,10 @@ def read_manifest() -> dict[str, dict[str, Any]]:
     return json.loads(MANIFEST.read_text()) if MANIFEST.is_file() else {}
 
 
-def remake(name: str, manifest: dict[str, dict[str, Any]]) -> None:
+def remake(name: str, manifest: dict[str, dict[str, Any]], keep: Path | None = None) -> None:
     """Records `name`'s recipe in a temporary folder, takes its screenshot into docs/ and
-    notes its blueprint digest in `manifest`."""
+    notes its blueprint digest in `manifest`; the recording is copied into `keep` if
+    given."""
     recipe = RECIPES[name]
     robotmaze = [sys.executable, "-m", "robotmaze"]
     with tempfile.TemporaryDirectory(prefix=f"screenshot-{name}-") as tmp:
@@ -308,6 +322,9 @@ def remake(name: str, manifest: dict[str, dict[str, Any]]) -> None:
         print(f"{name}: robotmaze {' '.join(words)}", flush=True)
         subprocess.run([*robotmaze, *words], check=True, cwd=tmp)
         check_recorded(name, rrd, Path(tmp))
+        if keep is not None:
+            keep.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(rrd, keep / rrd.name)
         out = DOCS / recipe.png
         shot = [sys.executable, str(SHOT), str(rrd), "--step", str(recipe.step)]
         subprocess.run([*shot, "--out", str(out), "--window-size", WINDOW_SIZE], check=True)
@@ -324,6 +341,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", help=f"of {', '.join(RECIPES)} (default: all)")
     parser.add_argument("--list", action="store_true", help="say what each one runs, and stop")
+    parser.add_argument(
+        "--keep", type=Path, help="keep the recordings in this folder (to open their other tabs)"
+    )
     args = parser.parse_args()
     unknown = [n for n in args.names if n not in RECIPES]
     if unknown:
@@ -336,7 +356,7 @@ def main() -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     manifest = read_manifest()
     for name in args.names or list(RECIPES):
-        remake(name, manifest)
+        remake(name, manifest, args.keep)
         text = json.dumps(dict(sorted(manifest.items())), indent=2) + "\n"
         tmp = MANIFEST.with_suffix(".json.tmp")
         tmp.write_text(text)

@@ -68,6 +68,43 @@ def test_experiment2_shows_the_recorded_rollouts_in_the_requested_order():
     assert _tabs(with_control) == ["AABB: cued ESN vs uncued control", "results"]
 
 
+def test_further_sequences_go_two_to_a_tab_so_that_their_titles_fit():
+    sequences = ["ABBA", "BBAA", "AABAABBBABBAABAB"]
+    rollouts = [f"cued/{n}" for n in sequences]
+    blueprint = experiment2_recording.experiment2_blueprint(sequences, rollouts)
+    first, second, _ = blueprint.root_container.contents
+    assert [v.name for v in first.contents] == ["cued/ABBA", "cued/BBAA"]
+    assert second.name == "cued ESN: other sequences (2)"
+    assert [v.name for v in second.contents] == ["cued/AABAABBBABBAABAB"]
+    study = study_recording.study_blueprint(
+        (3.0, 5.0), (np.zeros(3), np.ones(3)), [*rollouts, "cued/ABAB", "uncued/random"]
+    )
+    more = [t for t in study.root_container.contents if t.name.startswith("experiment 2: more")]
+    assert [len(t.contents) for t in more] == [2, 2, 1]
+
+
+def test_the_report_s_wide_tables_become_lists_for_the_viewer():
+    wide = "x" * study_recording.TABLE_MAX_CHARS
+    text = (
+        "# report\n\n| result | paper | ours |\n|---|---|---|\n"
+        f"| decoding | SVM 1.0 \\| KNN 1.0 | {wide} |\n| PCA | two | `three` |\n\nAfter."
+    )
+    assert study_recording.viewer_markdown(text).split("\n") == [
+        "# report",
+        "",
+        "- **decoding**",
+        "  - paper: SVM 1.0 \\| KNN 1.0",
+        f"  - ours: {wide}",
+        "- **PCA**",
+        "  - paper: two",
+        "  - ours: `three`",
+        "",
+        "After.",
+    ]
+    narrow = "| a | b |\n|---|---|\n| 1 | 2 |"
+    assert study_recording.viewer_markdown(narrow) == narrow
+
+
 def test_the_study_scenes_follow_the_robot_and_the_pca_camera_frames_the_cloud():
     cloud = (np.array([-2.0, -1.0, -0.5]), np.array([2.0, 1.0, 0.5]))
     rollouts = ["cued/AABB", "cued/random", "uncued/AABB"]

@@ -51,6 +51,9 @@ def log_runs(
 
 
 FIGURE_7_TAB = "cued ESN: ABAB and random (figure 7)"
+# Rollouts side by side in a tab of further sequences: each with its 3D scene, so that a
+# title such as "3D cued ESN, AABAABBBABBAABAB" fits in a 1600-pixel-wide window.
+MORE_PER_TAB = 2
 
 
 def _pair(
@@ -72,6 +75,15 @@ def _pair(
         ),
         name=title,
     )
+
+
+def parts(rollouts: Sequence[str]) -> list[tuple[Sequence[str], str]]:
+    """`rollouts` cut into tabs of `MORE_PER_TAB`, each with its title's suffix ("", " (2)",
+    ...)."""
+    return [
+        (rollouts[start : start + MORE_PER_TAB], f" ({start // MORE_PER_TAB + 1})" if start else "")
+        for start in range(0, len(rollouts), MORE_PER_TAB)
+    ]
 
 
 def experiment2_blueprint(
@@ -98,7 +110,10 @@ def experiment2_blueprint(
             "AABB: cued ESN vs uncued control",
             robot,
         ),
-        _pair(rollouts, maze_size, others, "cued ESN: other sequences", robot),
+        *(
+            _pair(rollouts, maze_size, part, "cued ESN: other sequences" + suffix, robot)
+            for part, suffix in parts([o for o in others if o in rollouts])
+        ),
         panels.text_view("results", "/results"),
     ]
     return recording.blueprint(*(t for t in tabs if t is not None))

@@ -9,6 +9,7 @@ against taken), the cued ESN's and the uncued control's.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -20,10 +21,51 @@ from robotmaze.learning.dataset import Dataset
 from robotmaze.recording import panels
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording.analysis_log import TRUTH_COLOR, decoding_view, log_analysis, pca_view
+from robotmaze.recording.rollout_views import sensors_view
 from robotmaze.recording.streams import Live
 from robotmaze.world.itinerary import RANDOM
 
 EXPERIMENT2_SHOWN = (f"cued/{RANDOM}", "cued/AABB", "uncued/AABB")  # The first tab's order.
+# The map's and the sensors' rows in experiment 1's tab: the sensors' plot tall enough for
+# its legend of 8 in a 1000-pixel-high window.
+EXPERIMENT1_ROW_SHARES = (2, 1)
+# Characters of a markdown table row beyond which the viewer's text panel, 1600 pixels
+# wide, cuts the table off on the right (about 8 pixels a character, no wrapping in cells).
+TABLE_MAX_CHARS = 180
+_CELL_SEPARATOR = re.compile(r"(?<!\\)\|")  # A "|" not escaped as "\|".
+
+
+def viewer_markdown(markdown: str) -> str:
+    """`markdown` with each table wider than `TABLE_MAX_CHARS` written as a list, one item
+    per row (its first cell in bold, the other cells below it, each named by its column),
+    so that the viewer's text panel shows every cell; narrower tables and the other lines
+    are left as they are."""
+    lines = markdown.split("\n")
+    out: list[str] = []
+    start = 0
+    while start < len(lines):
+        end = start
+        while end < len(lines) and lines[end].lstrip().startswith("|"):
+            end += 1
+        table = lines[start:end]
+        if len(table) < 2 or max(len(row) for row in table) <= TABLE_MAX_CHARS:
+            out.extend(table or lines[start : start + 1])
+            start = max(end, start + 1)
+            continue
+        header, *rows = (_cells(row) for row in table)
+        rows = [r for r in rows if not all(set(c) <= set("-: ") for c in r)]  # The rule.
+        for row in rows:
+            out.append(f"- **{row[0]}**")
+            out.extend(
+                f"  - {name}: {cell}" for name, cell in zip(header[1:], row[1:], strict=False)
+            )
+        start = end
+    return "\n".join(out)
+
+
+def _cells(row: str) -> list[str]:
+    """The cells of a markdown table row ("| a | b |" -> ["a", "b"])."""
+    return [cell.strip() for cell in _CELL_SEPARATOR.split(row.strip())[1:-1]]
 
 
 def write_recording(
@@ -68,7 +110,7 @@ def write_recording(
             root="experiment2",
             model=found.model,
         )
-        panels.log_markdown(rec, "results", markdown)
+        panels.log_markdown(rec, "results", viewer_markdown(markdown))
 
 
 def _sequences_tab(
@@ -111,8 +153,8 @@ def study_blueprint(
     exp1 = panels.horizontal(
         panels.vertical(
             recording.map_view("experiment1/run", maze_size=maze_size, name="uncued ESN alone"),
-            panels.time_series_view("sensors", "/experiment1/run/sensors"),
-            row_shares=[3, 1],
+            sensors_view("experiment1/run"),
+            row_shares=list(EXPERIMENT1_ROW_SHARES),
         ),
         panels.vertical(
             pca_view(cloud, "experiment1"),
@@ -136,8 +178,9 @@ def study_blueprint(
         _sequences_tab(maze_size, shown, "experiment 2: cues make it explicit", scene, robot),
         panels.text_view("report", "/results"),
     ]
-    if others:
-        tabs.append(_sequences_tab(maze_size, others, "experiment 2: more sequences", scene, robot))
+    for part, suffix in experiment2_recording.parts(others):
+        name = "experiment 2: more sequences" + suffix
+        tabs.append(_sequences_tab(maze_size, part, name, scene, robot))
     tabs.append(
         recording.rollout_view(
             "experiment1/run", maze_size=maze_size, name="rollout", scene=scene, robot=robot
