@@ -1,8 +1,13 @@
 """The layouts of the experiments' recordings (experiment 1, experiment 2, the study), built
 from a description of the run alone: their tabs, and 3D views that follow the robot."""
 
+import subprocess
+import sys
+
 import numpy as np
 import rerun.blueprint as rrb
+from conftest import SMALL_ESN_TOML
+from rerun.chunk import RrdReader
 
 from robotmaze.experiments import experiment1_recording, experiment2_recording, study_recording
 from robotmaze.recording.rollout_views import chassis_path
@@ -123,3 +128,25 @@ def test_the_study_scenes_follow_the_robot_and_the_pca_camera_frames_the_cloud()
            for b in pca.properties["EyeControls3D"].as_component_batches()}  # fmt: skip
     (look,) = [v for k, v in eye.items() if "look_target" in k]
     np.testing.assert_allclose(look[0], [0.0, 0.0, 0.0])  # The cloud's centre.
+
+
+def test_experiment1_logs_the_open_loop_beside_the_closed_loops(tmp_path):
+    (tmp_path / "small.toml").write_text(SMALL_ESN_TOML)
+    result = subprocess.run(
+        [sys.executable, "-m", "robotmaze", "experiment1", "--config", "small.toml",
+         "--steps", "3000", "--runs", "1", "--closed-loop-steps", "200", "--workers", "1",
+         "--analysis-steps", "0", "--out", "e1.json", "--rrd", "e1.rrd"],
+        capture_output=True, text=True, cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    steps = {}
+    for chunk in RrdReader(tmp_path / "e1.rrd").store().stream():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path in ("/open_loop/prediction", "/best/pose/x") and not chunk.is_static:
+            found = batch.column("step").to_pylist()
+            steps.setdefault(chunk.entity_path, []).extend(found)
+    # Held-out steps 2500..2999 on the closed loops' timeline from 0: the cursor of a
+    # closed loop of 200 steps falls inside the open loop.
+    assert min(steps["/open_loop/prediction"]) == 0
+    assert max(steps["/open_loop/prediction"]) == 3000 - 2500 - 1
+    assert max(steps["/best/pose/x"]) <= max(steps["/open_loop/prediction"])

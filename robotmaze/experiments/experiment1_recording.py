@@ -27,7 +27,8 @@ def write_recording(
     live: Live | None = None,
 ) -> None:
     """The best and worst runs of `outcome` (by `experiment1.score`), the best run's
-    open-loop prediction, and `results` as the markdown table; streamed live as `live`
+    open-loop prediction on the held-out tutor data (its steps counted from 0, as the
+    closed loops'), and `results` as the markdown table; streamed live as `live`
     asks."""
     from robotmaze.experiments.experiment1 import best, markdown, worst
 
@@ -56,7 +57,9 @@ def write_recording(
                 f"{summary['first_failure_step']}.",
                 model=model,
             )
-        steps = np.arange(train_steps, data.steps)
+        # On `step` from 0, beside the closed loops (step 0 = the first held-out step), so
+        # that the time cursor of the closed loops falls inside it.
+        steps = np.arange(data.steps - train_steps)
         series = {"target": data.target[train_steps:], "prediction": top.predictions}
         for name, values in series.items():
             panels.log_series(rec, f"open_loop/{name}", steps, values, name)
