@@ -11,6 +11,7 @@ import numpy as np
 
 from robotmaze.recording import panels
 from robotmaze.recording import rollout_log as recording
+from robotmaze.recording.rollout_views import MAZE_SIZE_M
 from robotmaze.recording.streams import Live
 from robotmaze.world.task import load
 
@@ -26,7 +27,8 @@ def write_recording(
     live: Live | None = None,
 ) -> None:
     """The best and worst runs of `outcome` (by `experiment1.score`), the best run's
-    open-loop prediction, and `results` as the markdown table; streamed live as `live`
+    open-loop prediction on the held-out tutor data (its steps counted from 0, as the
+    closed loops'), and `results` as the markdown table; streamed live as `live`
     asks."""
     from robotmaze.experiments.experiment1 import best, markdown, worst
 
@@ -34,18 +36,13 @@ def write_recording(
     layout, model = env.task.layout, env.physics.model.ptr
     top, bottom, data = best(outcome.runs), worst(outcome.runs), outcome.extra["data"]
     train_steps = results["config"]["train_steps"]
-    views = [
-        recording.rollout_view(
-            "best", maze_size=layout.size, name=f"best run (seed {top.seed})", scene=True
-        ),
-        recording.rollout_view(
-            "worst", maze_size=layout.size, name=f"worst run (seed {bottom.seed})", scene=True
-        ),
-        panels.time_series_view("open loop (best run)", "/open_loop"),
-        panels.text_view("results", "/results"),
-    ]
     with recording.recording_file(
-        str(path), recording.blueprint(*views), recording_name="experiment 1", live=live
+        str(path),
+        experiment1_blueprint(
+            top.seed, bottom.seed, maze_size=layout.size, robot=recording.robot_in(model)
+        ),
+        recording_name="experiment 1",
+        live=live,
     ) as rec:
         for prefix, run in (("best", top), ("worst", bottom)):
             summary = run.closed_loop
@@ -60,8 +57,38 @@ def write_recording(
                 f"{summary['first_failure_step']}.",
                 model=model,
             )
-        steps = np.arange(train_steps, data.steps)
+        # On `step` from 0, beside the closed loops (step 0 = the first held-out step), so
+        # that the time cursor of the closed loops falls inside it.
+        steps = np.arange(data.steps - train_steps)
         series = {"target": data.target[train_steps:], "prediction": top.predictions}
         for name, values in series.items():
             panels.log_series(rec, f"open_loop/{name}", steps, values, name)
         panels.log_markdown(rec, "results", markdown(results))
+
+
+def experiment1_blueprint(
+    best_seed: int,
+    worst_seed: int,
+    *,
+    maze_size: tuple[float, float] = MAZE_SIZE_M,
+    robot: str | None = None,
+) -> Any:
+    """The recording's tabs: the best and the worst run (seeds `best_seed`, `worst_seed`;
+    the map and the 3D scene of a maze of `maze_size` (width, height) [m], its camera
+    following `robot` if named, and the time series), the best run's open loop, the
+    results table. Built from these alone, so that the layout can be drawn (and digested)
+    without running the experiment."""
+    return recording.blueprint(
+        *(
+            recording.rollout_view(
+                prefix,
+                maze_size=maze_size,
+                name=f"{prefix} run (seed {seed})",
+                scene=True,
+                robot=robot,
+            )
+            for prefix, seed in (("best", best_seed), ("worst", worst_seed))
+        ),
+        panels.time_series_view("open loop (best run)", "/open_loop"),
+        panels.text_view("results", "/results"),
+    )
