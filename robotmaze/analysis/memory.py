@@ -90,9 +90,12 @@ def measure(
     *,
     robot: str | os.PathLike | None = None,
     seed: int = 0,
+    transplant_logs: list[Trajectory] | None = None,
 ) -> dict[str, Any]:
     """The memory results of one closed loop (`states`, `trajectory`, `labels`) of `model`,
     a trained ESN as its file holds it (its noise generator where the runs restart it).
+    The transplant runs' trajectories are appended to `transplant_logs` if given (for
+    `record`).
 
     Returns:
       JSON-ready: "splitter_fraction", "prospective_fraction", "retrospective_fraction",
@@ -126,7 +129,7 @@ def measure(
         model, passages, splitter_f, set(cells["splitter_cells"]), options, robot=robot, seed=seed
     )
     decide = transplants.closed_loop_decider(
-        model, steps=options.transplant_steps, robot=robot, seed=seed
+        model, steps=options.transplant_steps, robot=robot, seed=seed, logs=transplant_logs
     )
     found["transplant"] = transplants.transplant(passages, options.transplant_runs, decide)
     found["body"] = body_decoding(states, trajectory, labels)
@@ -140,6 +143,73 @@ def measure(
     for row in found["lesion"]:
         row.pop("_units")
     return found
+
+
+@dataclasses.dataclass(frozen=True)
+class MemoryRecord:
+    """What a recording shows of the memory results: the arrays behind them, not for JSON.
+
+    Attributes:
+      unit: the strongest splitter cell (largest trajectory F), None without one.
+      activity: (T,) its state at each step of the closed loop (empty without one).
+      splitter_cells: (S,) the splitter cells, strongest first.
+      loadings: (S, 3) each splitter cell's correlation with PC1-PC3 over the closed loop
+        (0 for a unit or component that does not vary).
+      prefers: (S,) the trajectory over which each splitter cell's mean stem activity is
+        the higher, "LR" or "RL".
+      transplant: the first "state" transplant (`transplants.first_state_run`), or None.
+    """
+
+    unit: int | None
+    activity: np.ndarray
+    splitter_cells: np.ndarray
+    loadings: np.ndarray
+    prefers: np.ndarray
+    transplant: transplants.TransplantRun | None
+
+
+def record(
+    states: np.ndarray,
+    projection: np.ndarray,
+    trajectory: Trajectory,
+    labels: StepLabels,
+    found: dict[str, Any],
+    transplant_logs: list[Trajectory],
+    transplant_runs: int,
+) -> MemoryRecord:
+    """The `MemoryRecord` of `measure`'s results `found` on the closed loop (`states`, its
+    PCA `projection` (T, 3), `trajectory`, `labels`), from the `transplant_logs` it kept
+    over `transplant_runs` passages."""
+    states = np.asarray(states, dtype=np.float64)
+    cells = np.asarray(found["cells"]["splitter_cells"], dtype=np.int64)
+    crossings = splitter_cells.stem_crossings(trajectory, labels)
+    means = crossings.mean_activity(states)[:, cells]
+    kinds = crossings.kind
+    lr, rl = splitter_cells.COMPARISONS["splitter"]
+    higher = (
+        means[kinds == lr].mean(axis=0) >= means[kinds == rl].mean(axis=0)
+        if cells.size
+        else np.empty(0, dtype=bool)
+    )
+    passages = transplants.passages(states, trajectory, crossings)
+    return MemoryRecord(
+        unit=int(cells[0]) if cells.size else None,
+        activity=states[:, cells[0]].copy() if cells.size else np.empty(0),
+        splitter_cells=cells,
+        loadings=correlations(states[:, cells], projection),
+        prefers=np.where(higher, lr, rl),
+        transplant=transplants.first_state_run(passages, transplant_runs, transplant_logs),
+    )
+
+
+def correlations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, m): the Pearson correlation of each column of `a` (T, n) with each column of
+    `b` (T, m), 0 where a column does not vary."""
+    a = np.asarray(a, dtype=np.float64) - np.mean(a, axis=0)
+    b = np.asarray(b, dtype=np.float64) - np.mean(b, axis=0)
+    norms = np.outer(np.linalg.norm(a, axis=0), np.linalg.norm(b, axis=0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(norms > 0, (a.T @ b) / np.where(norms > 0, norms, 1.0), 0.0)
 
 
 def forced_cells(

@@ -37,6 +37,8 @@ from robotmaze.world.trajectory import DECISION, Trajectory
 
 TRANSPLANT_STEPS = 150  # From the stem's entry past the next decision (about 90 steps).
 CONDITIONS = ("state", "body")
+# The runs of one (recipient, donor) pair, in the order `transplant` calls `decide`.
+RUN_ORDER = ("baseline", "state", "body", "reset")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +56,28 @@ class Passage:
     pose: np.ndarray
     next: str
     step: int
+
+
+@dataclasses.dataclass(frozen=True)
+class TransplantRun:
+    """One "state" transplant as a recording shows it: another passage's reservoir state
+    on this passage's body, driven from the stem's entry.
+
+    Attributes:
+      trajectory: the run, its step 0 at the entry (the moment of transplant).
+      step: the recipient passage's entry step in the recorded run.
+      donor_step: the entry step of the passage whose state was transplanted.
+      reservoir_next: the loop the donor passage took: where the reservoir points.
+      body_next: the loop the recipient passage took: where the body points.
+      taken: the run's first decision ("" if none).
+    """
+
+    trajectory: Trajectory
+    step: int
+    donor_step: int
+    reservoir_next: str
+    body_next: str
+    taken: str
 
 
 def passages(states: np.ndarray, trajectory: Trajectory, crossings: Crossings) -> list[Passage]:
@@ -105,7 +129,7 @@ def pairs(found: Sequence[Passage], runs: int) -> list[tuple[Passage, Passage]]:
 
 def transplant(found: Sequence[Passage], runs: int, decide: Decide) -> dict[str, Any]:
     """The baseline, the two transplants and the reset over `runs` passages (see the module
-    docstring).
+    docstring); `decide` is called for each pair in the order of `RUN_ORDER`.
 
     Returns:
       JSON-ready: "runs", "follows_reservoir" and "follows_body" over both transplants,
@@ -146,3 +170,23 @@ def transplant(found: Sequence[Passage], runs: int, decide: Decide) -> dict[str,
         "baseline": baseline,
         "reset": reset,
     }
+
+
+def first_state_run(
+    found: Sequence[Passage], runs: int, logs: Sequence[Trajectory]
+) -> TransplantRun | None:
+    """The first pair's "state" transplant, from the `logs` a `closed_loop_decider` kept
+    while `transplant(found, runs, ...)` ran (None when no pair was run)."""
+    chosen = pairs(found, runs)
+    if not chosen or len(logs) < len(RUN_ORDER):
+        return None
+    recipient, donor = chosen[0]
+    log = logs[RUN_ORDER.index("state")]
+    return TransplantRun(
+        trajectory=log,
+        step=recipient.step,
+        donor_step=donor.step,
+        reservoir_next=donor.next,
+        body_next=recipient.next,
+        taken=next((e.label for e in log.events if e.kind == DECISION), ""),
+    )

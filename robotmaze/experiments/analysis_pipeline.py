@@ -14,6 +14,7 @@ lives, by splitter cells, lesions, state transplants and the body's own signal
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tempfile
 import time
@@ -25,7 +26,14 @@ from robotmaze.analysis.collect import DEFAULT_STEPS, collect
 from robotmaze.analysis.decoding import decode_sources
 from robotmaze.analysis.figures import FIGURES, write_figures, write_memory_figures
 from robotmaze.analysis.labels import OneDecisionOnlyError, step_labels
-from robotmaze.analysis.memory import FIGURE_CELLS, MemoryOptions, measure, stem_traces
+from robotmaze.analysis.memory import (
+    FIGURE_CELLS,
+    MemoryOptions,
+    MemoryRecord,
+    measure,
+    record,
+    stem_traces,
+)
 from robotmaze.analysis.pca import pca, stem_path
 from robotmaze.analysis.report import PAPER, PAPER_DECODABLE_AFTER, Analysis
 from robotmaze.control import rollout
@@ -41,6 +49,7 @@ from robotmaze.reservoir.network import Esn
 __all__ = [
     "DEFAULT_STEPS",
     "Analysis",
+    "MemoryAnalysis",
     "MemoryOptions",
     "analyse",
     "lesion_dataset",
@@ -110,7 +119,7 @@ def analyse(
         timings["figures_s"] = time.perf_counter() - tick
     if rrd is not None or (live is not None and live.enabled):
         tick = time.perf_counter()
-        write_recording(rrd, found, live=live)
+        write_recording(rrd, found, live=live, memory=memory_record(found))
         timings["recording_s"] = time.perf_counter() - tick
     timings["total_s"] += sum(timings.get(k, 0.0) for k in ("figures_s", "recording_s"))
     if out is not None:
@@ -164,6 +173,22 @@ class UnanalysableError(UsageError):
         return results
 
 
+@dataclasses.dataclass
+class MemoryAnalysis(Analysis):
+    """An `Analysis` whose memory was measured, with what its recording shows of it.
+
+    Attributes:
+      memory_record: the arrays behind the memory results (`analysis.memory.record`).
+    """
+
+    memory_record: MemoryRecord | None = None
+
+
+def memory_record(found: Analysis) -> MemoryRecord | None:
+    """The `MemoryRecord` of `found` (None when its memory was not measured)."""
+    return found.memory_record if isinstance(found, MemoryAnalysis) else None
+
+
 def run_analysis(
     model_path: str | os.PathLike,
     *,
@@ -176,12 +201,13 @@ def run_analysis(
     """The closed loop of a model file and the analysis of its reservoir (see `analyse`).
 
     Returns:
-      An `Analysis` whose results hold: "pca" {"explained_variance", "separability"},
-      "decoding" {"svm_states", "knn_states", "svm_sensors", "knn_sensors", "samples",
-      "decodable_after_steps" (the SVM on states), "stem_path", "time_resolved" per
-      classifier, the split used}, the run's "closed_loop" summary, "paper", "figures",
-      "timings"; with `memory`, also "memory" (`analysis.memory.measure`, each lesion row
-      and transplant count with its Wilson interval).
+      An `Analysis` (a `MemoryAnalysis` with `memory`) whose results hold: "pca"
+      {"explained_variance", "separability"}, "decoding" {"svm_states", "knn_states",
+      "svm_sensors", "knn_sensors", "samples", "decodable_after_steps" (the SVM on
+      states), "stem_path", "time_resolved" per classifier, the split used}, the run's
+      "closed_loop" summary, "paper", "figures", "timings"; with `memory`, also "memory"
+      (`analysis.memory.measure`, each lesion row and transplant count with its Wilson
+      interval).
 
     Raises:
       UsageError: on a bad model file, or a run too short to decode (fewer than two loops
@@ -225,17 +251,39 @@ def run_analysis(
     if memory is not None:
         tick = time.perf_counter()
         fresh = Esn.load(model_path)  # As saved: the memory runs restart its noise there.
-        measured = measure(fresh, states, trajectory, labels, memory, robot=robot, seed=seed)
+        logs: list = []
+        measured = measure(
+            fresh, states, trajectory, labels, memory, robot=robot, seed=seed, transplant_logs=logs
+        )
         results["memory"] = with_intervals(measured)
         cells = measured["cells"]["splitter_cells"][:FIGURE_CELLS]
         traces = stem_traces(states, trajectory, labels, cells)
+        shown = record(
+            states,
+            pca_result["projection"],
+            trajectory,
+            labels,
+            measured,
+            logs,
+            memory.transplant_runs,
+        )
         timings["memory_s"] = time.perf_counter() - tick
     timings["total_s"] = time.perf_counter() - started
     mj_model = env.physics.model.ptr  # for the recording's 3D scene
-    found = Analysis(results, trajectory, labels, pca_result, resolved, layout, mj_model)
-    if memory is not None:
-        found.stem_traces, found.traced_cells = traces, cells
-    return found
+    if memory is None:
+        return Analysis(results, trajectory, labels, pca_result, resolved, layout, mj_model)
+    return MemoryAnalysis(
+        results,
+        trajectory,
+        labels,
+        pca_result,
+        resolved,
+        layout,
+        mj_model,
+        stem_traces=traces,
+        traced_cells=cells,
+        memory_record=shown,
+    )
 
 
 def with_intervals(memory: dict[str, Any]) -> dict[str, Any]:
@@ -321,5 +369,5 @@ def outputs(
     (`engine.publish`): the figures, the results JSON (listing them) and the recording."""
     writers = figure_outputs(found, figures_dir)
     writers[out] = lambda path: write_result(path, found.results)
-    writers[rrd] = lambda path: write_recording(path, found)
+    writers[rrd] = lambda path: write_recording(path, found, memory=memory_record(found))
     return writers
