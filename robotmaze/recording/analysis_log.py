@@ -48,14 +48,17 @@ EYE_DISTANCE_FRACTION = 1.8  # Camera distance from the cloud centre, of the ext
 PREDICTED_RADIUS_M = 0.025  # Points of the map coloured by the predicted decision.
 PLOT_RANGE = (-1.3, 2.4)  # y range of the decoding plots (+1 = L, -1 = R; legend on top).
 PLOT_WINDOW_STEPS = (-1_500, 300)  # Steps around the time cursor shown in the plots.
-ACTIVITY_COLORMAP = "viridis"  # The trail's colour: the unit's lowest state dark, highest light.
+ACTIVITY_COLORMAP = "viridis"  # The trail's colour: the unit's lowest state blue, highest yellow.
+# The part of the colour map used: its darkest quarter does not read on the dark background.
+ACTIVITY_COLOR_RANGE = (0.25, 1.0)
+ACTIVITY_LINE_COLOR = (94, 201, 98)  # The unit's state over time: viridis' green.
 ACTIVITY_RADIUS_M = 0.02  # Points of the trail coloured by the splitter cell's state.
 SCALE_SWATCHES = 7  # Points of the colour scale drawn beside the maze.
 SCALE_RADIUS_M = 0.07
 SCALE_OFFSET_M = 0.35  # From the maze's right edge to the colour scale.
 SCALE_ROOM_M = 0.9  # Room the scale and its labels take right of the maze in the view.
 LOADING_LENGTH_FRACTION = 0.5  # A loading of 1 drawn this long, of the cloud's extent.
-LOADING_RADIUS_FRACTION = 0.008  # The splitter cells' loading points, of the extent.
+LOADING_RADIUS_FRACTION = 0.006  # The splitter cells' loading points, of the extent.
 OWN_PATH_COLOR = (150, 150, 150)  # Where the passage went with its own reservoir state.
 TRANSPLANT_COLOR = (255, 60, 200)  # The robot driven by the transplanted state.
 MARKER_RADIUS_M = 0.09  # The moment of transplant and the decision on the map.
@@ -383,9 +386,7 @@ def memory_view(
             )
         )
     texts.append(rrb.TextDocumentView(name="memory: what is shown", origin=f"{root}/description"))
-    if shown is not None:
-        texts.append(rollout_views.events_view(_under(prefix, "memory/transplant")[1:]))
-    panels.append(rrb.Vertical(*texts, row_shares=[3, 4, 2][: len(texts)]))
+    panels.append(rrb.Vertical(*texts, row_shares=[2, 3][: len(texts)]))
     return rrb.Horizontal(*panels, name="memory")  # Equal columns: two tall maps, texts.
 
 
@@ -500,15 +501,12 @@ def _log_trail(
     """The trail coloured by the strongest splitter cell, its scale, and its activity."""
     activity = memory.activity
     low, high = float(activity.min()), float(activity.max())
-    span = (high - low) or 1.0
-    cmap = colormaps[ACTIVITY_COLORMAP]
     rec.log(f"{root}/trail", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True, strict=True)
-    rgba = cmap((activity - low) / span)
     rec.log(
         f"{root}/trail/points",
         rr.Points2D(
             found.trajectory.pose[:, :2],
-            colors=np.round(255 * rgba[:, :3]).astype(np.uint8),
+            colors=activity_colors(activity, low, high),
             radii=ACTIVITY_RADIUS_M,
             draw_order=5.0,
         ),
@@ -526,9 +524,7 @@ def _log_trail(
                     np.linspace(0.25 * height, 0.75 * height, SCALE_SWATCHES),
                 ]
             ),
-            colors=np.round(255 * cmap(np.linspace(0.0, 1.0, SCALE_SWATCHES))[:, :3]).astype(
-                np.uint8
-            ),
+            colors=activity_colors(values, low, high),
             radii=SCALE_RADIUS_M,
             labels=[f"{v:+.2f}" for v in values],
             show_labels=True,
@@ -540,15 +536,20 @@ def _log_trail(
     _log_columns(
         rec,
         f"{root}/activity",
-        rr.SeriesLines(names=f"unit {memory.unit}", colors=_rgb(cmap(0.75)), widths=2.0),
+        rr.SeriesLines(names=f"unit {memory.unit}", colors=ACTIVITY_LINE_COLOR, widths=2.0),
         [rr.TimeColumn(recording.TIMELINE, sequence=np.arange(activity.size))],
         rr.Scalars.columns(scalars=activity),
     )
 
 
-def _rgb(rgba: tuple[float, ...]) -> tuple[int, int, int]:
-    """A matplotlib colour (floats in [0, 1]) as 0-255 RGB."""
-    return tuple(round(255 * v) for v in rgba[:3])
+def activity_colors(values: np.ndarray, low: float, high: float) -> np.ndarray:
+    """(N, 3) uint8: `values` from `low` to `high` on `ACTIVITY_COLORMAP`'s
+    `ACTIVITY_COLOR_RANGE` (a constant unit gets the range's middle)."""
+    start, stop = ACTIVITY_COLOR_RANGE
+    span = high - low
+    scaled = (np.asarray(values, dtype=np.float64) - low) / span if span > 0 else 0.5
+    where = start + (stop - start) * np.clip(scaled, 0.0, 1.0)
+    return np.round(255 * colormaps[ACTIVITY_COLORMAP](where)[..., :3]).astype(np.uint8)
 
 
 def _log_transplant(
@@ -575,13 +576,7 @@ def _log_transplant(
     taken_color = recording.LOOP_COLORS.get(shown.taken, UNLABELLED_COLOR)
     rec.log(
         f"{maze}/path",
-        rr.LineStrips2D(
-            [run.pose[:, :2]],
-            colors=taken_color,
-            radii=PATH_RADIUS_M,
-            labels=f"transplanted: {shown.taken or '-'}",
-            draw_order=6.0,
-        ),
+        rr.LineStrips2D([run.pose[:, :2]], colors=taken_color, radii=PATH_RADIUS_M, draw_order=6.0),
         static=True,
         strict=True,
     )
@@ -633,12 +628,12 @@ def _log_transplant(
         rr.Scalars.columns(scalars=[0.0]),
     )
     texts = [
-        f"transplant: the state of the passage entering at step {shown.donor_step:,} "
-        f"(bound {shown.reservoir_next}) into this body (bound {shown.body_next})"
+        f"transplant: state of step {shown.donor_step:,} ({shown.reservoir_next}) into a "
+        f"body bound {shown.body_next}"
     ]
     at = [shown.step]
     if decided is not None:
-        texts.append(f"transplanted run: decision {shown.taken}, {_follows(shown.taken, shown)}")
+        texts.append(f"transplanted: decision {shown.taken}, {_follows(shown.taken, shown)}")
         at.append(int(steps[decided]))
     rec.send_columns(
         f"{root}/transplant/events",
@@ -684,7 +679,7 @@ def memory_description(found: Analysis, memory: MemoryRecord) -> str:
             f"## Unit {memory.unit}, the strongest splitter cell\n",
             f"Left map: the closed loop's trail, each step coloured by unit {memory.unit}'s "
             f"state{test}. Colour scale ({ACTIVITY_COLORMAP}, the swatches right of the "
-            f"maze): dark purple is its lowest state over the run, {activity.min():+.2f}; "
+            f"maze): blue is its lowest state over the run, {activity.min():+.2f}; "
             f"green the middle; yellow its highest, {activity.max():+.2f}. Its mean stem "
             f"activity is higher on {memory.prefers[0]} passes. The white dot is the robot "
             f"now; the plot shows the same state over time, beside the true next decision.\n",
