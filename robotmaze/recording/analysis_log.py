@@ -704,8 +704,11 @@ def memory_description(found: Analysis, memory: MemoryRecord) -> str:
             f"line). The reservoir points to {shown.reservoir_next}, the body to "
             f"{shown.body_next}; the run took {shown.taken or 'no decision'}: "
             f"{_follows(shown.taken, shown)} (its path in the colour of that loop).\n",
-            f"Over all {transplant.get('runs', 0)} transplant runs the next decision follows "
-            f"the reservoir in {transplant.get('follows_reservoir', 0)} and the body in "
-            f"{transplant.get('follows_body', 0)} (results tab).\n",
         ]
+        if transplant.get("runs"):
+            lines.append(
+                f"Over all {transplant['runs']} transplant runs the next decision follows the "
+                f"reservoir in {transplant['follows_reservoir']} and the body in "
+                f"{transplant['follows_body']} (results tab).\n"
+            )
     return "\n".join(lines)
