@@ -114,6 +114,14 @@ def test_analyse_writes_results_figures_and_recording(model_path, tmp_path):
         "/run/maze/predicted",
         "/run/maze/robot",
     } <= paths
+    # The memory: the strongest splitter cell on the trail, the loadings, one transplant.
+    assert {
+        "/memory/trail/points",
+        "/memory/activity",
+        "/memory/transplant/maze/robot",
+        "/memory/transplant/maze/moment",
+        "/reservoir/splitter_cells",
+    } <= paths
 
 
 def test_analyse_measures_where_the_memory_lives(model_path, tmp_path):

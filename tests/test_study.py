@@ -15,9 +15,10 @@ from pathlib import Path
 import pytest
 import rerun.chunk as rrc
 
+from robotmaze.analysis import lesions
 from robotmaze.cli import build_parser
 from robotmaze.errors import UsageError
-from robotmaze.experiments import experiment2, paper, study
+from robotmaze.experiments import experiment2, paper, study, study_report
 
 RERUN_CLI = str(Path(sys.executable).with_name("rerun"))
 
@@ -42,7 +43,8 @@ def tiny_study(tutor_data_50k, cued_data_50k, tmp_path_factory):
 def test_report_has_every_row_of_the_papers_table(tiny_study):
     root, stdout = tiny_study
     report = json.loads((root / "results" / "study.json").read_text())
-    assert [row["key"] for row in report["rows"]] == list(paper.ROWS)
+    # The memory's rows follow the paper's, beside the splitter-cell paper's method.
+    assert [row["key"] for row in report["rows"]] == [*paper.ROWS, *study_report.ANCHOR_ROWS]
     for row in report["rows"]:
         assert row["paper"] and row["ours"] and row["note"], row
     e1, e2, a = report["experiment1"], report["experiment2"], report["analysis"]
@@ -62,9 +64,22 @@ def test_report_has_every_row_of_the_papers_table(tiny_study):
     assert a["pca"]["separability"]["pc12_linear_accuracy"] > 0.5
     assert all(Path(f).is_file() for f in a["figures"])
     assert report["size"]["name"] == "custom" and report["timings"]["total_s"] > 0
+    memory = a["memory"]
+    assert memory["sizes"] == {
+        "lesion_doses": [0.0, 0.1], "lesion_runs": 2, "lesion_steps": 800, "lesion_refit": False,
+        "transplant_runs": 2, "transplant_steps": 150, "forced_steps": 0,
+    }  # fmt: skip
+    assert [(r["kind"], r["dose"]) for r in memory["lesion"]] == [
+        ("none", 0.0), ("splitter", 0.1), ("random", 0.1), ("readout", 0.1)
+    ]  # fmt: skip
+    assert "splitter_cells" not in memory["cells"]  # The unit lists stay out of the report.
+    transplants = next(row for row in report["rows"] if row["key"] == "transplants")
+    t = memory["transplant"]
+    assert f"the reservoir {t['follows_reservoir']}/{t['runs']} [" in transplants["ours"]
     markdown = (root / "results" / "study.md").read_text()
-    for title in (row.title for row in paper.ROWS.values()):
+    for title in (row.title for row in (*paper.ROWS.values(), *study_report.ANCHOR_ROWS.values())):
         assert title in markdown and title in stdout
+    assert "Chaix-Eichel et al." in markdown
     # Set beside the committed report (`--compare-with`'s default).
     assert "| reference run |" in markdown
 
@@ -119,6 +134,10 @@ def test_quick_and_full_are_read():
     assert parser.parse_args(["study"]).size == "quick"
     assert parser.parse_args(["study", "--quick"]).size == "quick"
     assert parser.parse_args(["study", "--full"]).size == "full"
+    assert (
+        parser.parse_args(["study"]).memory
+        and not parser.parse_args(["study", "--no-memory"]).memory
+    )
     assert study.SIZES["full"].uncued_runs == study.SIZES["full"].cued_runs == 50
     assert (study.SIZES["quick"].uncued_runs, study.SIZES["quick"].cued_runs) == (4, 2)
 
@@ -223,3 +242,74 @@ def test_the_open_loop_note_follows_what_was_measured():
     assert "at or below the paper's" in study_report._open_loop_uncued(better)[1]
     assert "is above the paper's" in study_report._open_loop_uncued(worse)[1]
     assert "does not close the loop" not in study_report._open_loop_uncued(worse)[1]
+
+
+def test_the_memory_is_sized_by_the_study_size():
+    """Quick: a control and one dose of each unit set, not refitted; full: the whole
+    dose-response, refitted on the analysed model's own data, and the forced run."""
+    data = object()
+    quick, full = study.memory_options("quick", data), study.memory_options("full", data)
+    assert quick.lesion_doses == (0.0, 0.1) and quick.lesion_data is None
+    assert quick.forced_steps == 0 and quick.transplant_runs == 2
+    assert full.lesion_doses == lesions.LESION_DOSES and full.lesion_data is data
+    assert full.forced_steps > 0 and full.lesion_runs > quick.lesion_runs
+    assert study.memory_summary(None, quick) is None
+
+
+def _with_memory(report, lesion, transplant):
+    """The committed report with a memory object of the given lesion rows and transplants."""
+    memory = {
+        "splitter_fraction": 0.25, "prospective_fraction": None, "retrospective_fraction": None,
+        "place_fraction": 0.1, "head_direction_fraction": 0.05, "fractions_from": "closed loop",
+        "cells": {"units": 1400, "crossings": {"LR": 9, "RL": 9}},
+        "lesion": lesion, "transplant": transplant, "sizes": {"lesion_steps": 800},
+    }  # fmt: skip
+    return {**report, "analysis": {**report["analysis"], "memory": memory}}
+
+
+def _transplant(reservoir, body, runs):
+    from robotmaze.experiments.run_statistics import wilson_interval
+
+    half = {"runs": runs // 2, "follows_reservoir": reservoir // 2, "follows_body": body // 2}
+    return {
+        "runs": runs, "follows_reservoir": reservoir, "follows_body": body,
+        "follows_reservoir_interval": list(wilson_interval(reservoir, runs)),
+        "follows_body_interval": list(wilson_interval(body, runs)),
+        "state": half, "body": half,
+        "baseline": {"runs": runs // 2, "follows_passage": runs // 2},
+        "reset": {"runs": runs // 2, "follows_body": 0, "decisions": ""},
+    }  # fmt: skip
+
+
+def _lesion(kind, alternating, runs):
+    from robotmaze.experiments.run_statistics import wilson_interval
+
+    return {"kind": kind, "dose": 0.1, "refit": False, "runs": runs, "alternating": alternating,
+            "interval": list(wilson_interval(alternating, runs))}  # fmt: skip
+
+
+def test_the_memory_rows_read_what_was_measured():
+    report = _committed_report()
+    clear = _with_memory(
+        report, [_lesion("splitter", 0, 20), _lesion("random", 20, 20)], _transplant(20, 0, 20)
+    )
+    rows = {row["key"]: row for row in study_report.rows(clear)}
+    assert list(rows)[-3:] == list(study_report.ANCHOR_ROWS)
+    assert rows["splitter_cells"]["ours"].startswith("splitter 0.250 of 1400 units")
+    assert "p = 0.0001" in rows["splitter_cells"]["paper"]
+    assert "the alternation needs them" in rows["lesions"]["note"]
+    assert "splitter 10% 0/20 [0.00, 0.16]" in rows["lesions"]["ours"]
+    assert "the memory is in the reservoir" in rows["transplants"]["note"]
+    body = _with_memory(report, [_lesion("splitter", 1, 2)], _transplant(0, 20, 20))
+    rows = {row["key"]: row for row in study_report.rows(body)}
+    assert "the body carries the memory" in rows["transplants"]["note"]
+    small = _with_memory(
+        report, [_lesion("splitter", 1, 2), _lesion("random", 2, 2)], _transplant(1, 1, 2)
+    )
+    rows = {row["key"]: row for row in study_report.rows(small)}
+    assert "do not differ beyond their intervals" in rows["lesions"]["note"]
+    assert "not told apart" in rows["transplants"]["note"]
+    assert "Chaix-Eichel et al." in study_report.markdown({**small, "rows": list(rows.values())})
+    # Without the memory (the committed report, or --no-memory): the paper's rows alone.
+    assert [row["key"] for row in study_report.rows(report)] == list(paper.ROWS)
+    assert "Chaix-Eichel" not in study_report.markdown(report)

@@ -112,6 +112,7 @@ OPTION_FLAGS: dict[str, dict[str, str]] = {
         "paper_config": "paper_config",
         "figures": "figures",
         "compare_with": "compare_with",
+        "memory": "memory",
         "progress": "progress",
     },
 }
@@ -456,6 +457,13 @@ def _add_study(sub: Any) -> None:
     p.add_argument("--cued-runs", type=positive_int, help="override: cued ESN runs")
     p.add_argument("--closed-loop-steps", type=steps, help="override: closed-loop steps per run")
     p.add_argument("--analysis-steps", type=steps, help="override: steps of the reservoir analysis")
+    p.add_argument(
+        "--memory",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="measure where the analysed run's memory lives: splitter cells, lesions, state "
+        "transplants, sized by --quick / --full (default: on; --no-memory: no memory rows)",
+    )
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress output")
     p.set_defaults(func=_cmd_study)
 

@@ -8,7 +8,9 @@
    and closed loop, each also asked for the sequences of the negative control (it cannot
    see the cues); and as many trained by the paper's method (`uncued_physics`, plain
    cloning of the unwrapped heading: closed loop only), so the report has both rows;
-3. the reservoir analysis of the best uncued run: PCA and decoding of the next decision;
+3. the reservoir analysis of the best uncued run: PCA and decoding of the next decision, and
+   where its memory lives (splitter cells, lesions, state transplants: `analysis.memory`,
+   at the sizes of `MEMORY`; `Options.memory` skips it);
 4. experiment 2 (`experiment2.drive_seeds`): cued ESNs (`cued_physics`) on the requested sequences;
 
 and writes `results/study.json`, `results/study.md` (every row of the paper's results
@@ -34,6 +36,8 @@ from typing import Any
 import numpy as np
 
 from robotmaze.analysis.collect import DEFAULT_STEPS as DEFAULT_ANALYSIS_STEPS
+from robotmaze.analysis.lesions import LESION_DOSES
+from robotmaze.analysis.memory import MemoryOptions
 from robotmaze.analysis.report import Analysis
 from robotmaze.errors import UsageError
 from robotmaze.experiments import (
@@ -94,6 +98,18 @@ SIZES = {
     "quick": StudySize(name="quick", uncued_runs=4, cued_runs=2, **_PAPER_SIZE),
     "full": StudySize(name="full", uncued_runs=50, cued_runs=50, **_PAPER_SIZE),
 }
+# The memory measures of the analysed run, by size ("custom" keeps its base size's): the
+# lesion runs and transplants are closed loops of their own. Quick: a control and one dose
+# of each unit set, 2 runs each, 2 transplanted passages (about half a minute on 2 cores);
+# full: the whole dose-response, refitted too (on the model's own tutor data), 5 runs each,
+# 10 passages, and the forced RRLL run for prospective and retrospective cells.
+MEMORY = {
+    "quick": MemoryOptions(lesion_doses=(0.0, 0.10), lesion_runs=2, transplant_runs=2),
+    "full": MemoryOptions(
+        lesion_doses=LESION_DOSES, lesion_runs=5, transplant_runs=10, forced_steps=20_000
+    ),
+}
+REFIT_SIZES = ("full",)  # The sizes whose lesions are also refitted.
 # The committed report of the default study, set beside a user's run when present (a clone).
 REFERENCE_REPORT = Path(__file__).resolve().parents[2] / "results" / "study.json"
 SEQUENCES = experiment2.DEFAULT_SEQUENCES
@@ -158,14 +174,33 @@ def _datasets(
     return data
 
 
-def _analyse(best: experiment1.RunResult, size: StudySize, robot: str | None) -> Analysis:
-    """The reservoir analysis of the best uncued run."""
+def _analyse(
+    best: experiment1.RunResult,
+    size: StudySize,
+    robot: str | None,
+    memory: MemoryOptions | None = None,
+) -> Analysis:
+    """The reservoir analysis of the best uncued run (with its `memory` measures, if any)."""
     with tempfile.TemporaryDirectory(prefix="robotmaze-study-") as folder:
         path = Path(folder) / f"uncued_{best.seed}.npz"
         path.write_bytes(best.model)
         return run_analysis(
-            path, steps=size.analysis_steps, robot=robot, seed=best.seed, progress=False
+            path,
+            steps=size.analysis_steps,
+            robot=robot,
+            seed=best.seed,
+            progress=False,
+            memory=memory,
         )
+
+
+def memory_options(size_name: str, data: Dataset) -> MemoryOptions:
+    """The memory measures of a study of size `size_name` ("quick" or "full"), whose
+    analysed ESN was trained on `data` (the lesions of `REFIT_SIZES` are refitted on it)."""
+    options = MEMORY[size_name]
+    if size_name in REFIT_SIZES:
+        options = dataclasses.replace(options, lesion_data=data)
+    return options
 
 
 class _Progress:
@@ -192,10 +227,11 @@ def _experiment1(
     config: EsnConfig,
     data: Dataset,
     clock: _Progress,
+    memory: MemoryOptions | None = None,
     **common: Any,
 ) -> tuple[list[experiment1.RunResult], Analysis, list[jobs.Failure]]:
-    """Experiment 1 with the control sequences, then the analysis of its best run; and the
-    seeds that failed."""
+    """Experiment 1 with the control sequences, then the analysis of its best run (with the
+    `memory` measures, if any); and the seeds that failed."""
     clock.say(f"experiment 1: {size.uncued_runs} uncued ESN(s), closed loop and control")
     uncued, failed = _uncued_runs(
         data,
@@ -209,8 +245,9 @@ def _experiment1(
     )
     best = experiment1.best(uncued)
     clock.done("experiment1_s")
-    clock.say(f"reservoir analysis of the best uncued run (seed {best.seed})")
-    found = _analyse(best, size, common["robot"])
+    where = ", and where its memory lives" if memory is not None else ""
+    clock.say(f"reservoir analysis of the best uncued run (seed {best.seed}){where}")
+    found = _analyse(best, size, common["robot"], memory)
     clock.done("analysis_s")
     return uncued, found, failed
 
@@ -299,6 +336,8 @@ class Options:
       figures: the folder of the analysis figures (None: no figures).
       compare_with: a study report set beside this one in the markdown (None, or a missing
         default file: none); a caller writing over that report passes None.
+      memory: measure where the analysed run's memory lives (`MEMORY` of `size`); False
+        skips it (no memory rows, "memory" null).
       progress: print the study's log lines.
     """
 
@@ -319,6 +358,7 @@ class Options:
     paper_config: str = PAPER_UNCUED_PRESET
     figures: Path | None = None
     compare_with: Path | None = REFERENCE_REPORT
+    memory: bool = True
     progress: bool = True
 
     def study_size(self) -> StudySize:
@@ -375,8 +415,9 @@ def run(options: Options) -> Outcome[experiment1.RunResult]:
         "robot": options.robot,
         "progress": options.progress,
     }
+    memory = memory_options(options.size, datasets["uncued"]) if options.memory else None
     uncued, found, failed = _experiment1(
-        size, configs["uncued"], datasets["uncued"], clock, **common
+        size, configs["uncued"], datasets["uncued"], clock, memory, **common
     )
     paper_runs, failed_paper = _paper_method(
         size, configs, datasets["uncued"], uncued, clock, **common
@@ -400,6 +441,7 @@ def run(options: Options) -> Outcome[experiment1.RunResult]:
             "paper_runs": paper_runs,
             "cued": cued,
             "analysis": found,
+            "memory": memory,
             "figures": figures,
             "reference": reference,
         },
@@ -419,6 +461,7 @@ def summarize(outcome: Outcome[experiment1.RunResult]) -> dict[str, Any]:
         extra["datasets"],
         extra["configs"],
         extra["paper_runs"],
+        extra.get("memory"),
     )
     report["robot"] = extra["robot"]
     jobs.mark_failures(report, outcome.failures)
@@ -505,9 +548,11 @@ def _report(
     datasets: dict[str, Dataset],
     configs: dict[str, EsnConfig],
     paper_runs: Sequence[experiment1.RunResult],
+    memory: MemoryOptions | None = None,
 ) -> dict[str, Any]:
     """The report: experiment 1 (and its closed loop with the paper's training), the
-    analysis, experiment 2, and the rows against the paper."""
+    analysis (with its `memory` measures: `memory_summary`), experiment 2, and the rows
+    against the paper (and against the splitter-cell paper's method for the memory)."""
     exp1 = _without_timings(experiment1.measured(uncued, configs["uncued"], datasets["uncued"], {}))
     exp1["closed_loop"]["median_steps_between_decisions"] = _median_gap(uncued)
     exp1_paper = _without_timings(
@@ -530,6 +575,7 @@ def _report(
             "closed_loop": found["closed_loop"],
             "pca": found["pca"],
             "decoding": {k: v for k, v in found["decoding"].items() if k != "time_resolved"},
+            "memory": memory_summary(found.get("memory"), memory),
             "figures": found["figures"],
         },
         "experiment2": exp2,
@@ -540,3 +586,24 @@ def _report(
         "cued_seed": experiment2.best(cued).seed,
     }
     return report
+
+
+def memory_summary(
+    memory: dict[str, Any] | None, options: MemoryOptions | None
+) -> dict[str, Any] | None:
+    """The analysis' memory results in the report, without the unit lists (the analysis'
+    own JSON has them), with the sizes they were measured at under "sizes"; None when the
+    memory was not measured."""
+    if memory is None or options is None:
+        return None
+    cells = {k: v for k, v in memory["cells"].items() if not k.endswith("_cells")}
+    sizes = {
+        "lesion_doses": list(options.lesion_doses),
+        "lesion_runs": options.lesion_runs,
+        "lesion_steps": options.lesion_steps,
+        "lesion_refit": options.lesion_data is not None,
+        "transplant_runs": options.transplant_runs,
+        "transplant_steps": options.transplant_steps,
+        "forced_steps": options.forced_steps,
+    }
+    return {**memory, "cells": cells, "sizes": sizes}

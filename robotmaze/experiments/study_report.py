@@ -1,6 +1,11 @@
 """The study's report against the paper: one row per result of the paper's table, with the
 paper's claim (`paper.ROWS`), ours, and what differs and why we think so; and its markdown.
 
+With the memory measured, three more rows set the analysed model's splitter cells, lesions
+and state transplants beside the method of the authors' follow-up (Chaix-Eichel et al.,
+"The Quasi-Systematic Nature of Splitter Cells": `ANCHOR_ROWS`), which the paper itself
+does not report.
+
 Each note is conditional on the measurements: it says what was measured and gives our
 reading of it only when the numbers call for it.
 """
@@ -9,6 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from robotmaze.analysis.splitter_cells import SPLITTER_P_MAX
 from robotmaze.experiments import paper
 from robotmaze.experiments.report_text import format_value, open_loop_fit
 from robotmaze.experiments.run_statistics import mean_of_scored
@@ -16,6 +22,25 @@ from robotmaze.world.itinerary import RANDOM
 
 SENSOR_MEMORY_ACCURACY = 0.7  # Decoding from the sensors above this: the body remembers.
 SEPARABLE_ACCURACY = 0.95  # PC1-PC2 linear accuracy from which sub-attractors separate.
+# The memory's rows: the splitter-cell paper's method (what it measures, not a number of
+# the paper's table), beside the analysed model's results.
+ANCHOR_ROWS = {
+    "splitter_cells": paper.Row(
+        "splitter cells of the analysed reservoir",
+        "Chaix-Eichel et al.: per unit, an ANCOVA of the mean stem activity on the "
+        "trajectory (LR vs RL), lateral position and orientation as covariates; a splitter "
+        f"cell below p = {SPLITTER_P_MAX:g}; found in their reservoirs quasi-systematically",
+    ),
+    "lesions": paper.Row(
+        "alternation after silencing units",
+        "Chaix-Eichel et al. lesion units and count the splitter cells that appear or "
+        "vanish; they do not test whether the behaviour needs them",
+    ),
+    "transplants": paper.Row(
+        "state transplants at the stem's entry",
+        "not tested by the paper or its follow-up",
+    ),
+}
 
 
 def rows(report: dict[str, Any]) -> list[dict[str, str]]:
@@ -35,11 +60,19 @@ def rows(report: dict[str, Any]) -> list[dict[str, str]]:
         "pca": _pca(a),
         "closed_loop_cued": _closed_loop_cued(e2),
     }
+    memory = a.get("memory")
+    if memory:
+        found["splitter_cells"] = _splitter_cells(memory, a)
+        if memory["lesion"]:
+            found["lesions"] = _lesions(memory)
+        if memory["transplant"]["runs"]:
+            found["transplants"] = _transplants(memory)
+    claims = {**paper.ROWS, **ANCHOR_ROWS}
     return [
         {
             "key": key,
-            "result": paper.ROWS[key].title,
-            "paper": paper.ROWS[key].claim,
+            "result": claims[key].title,
+            "paper": claims[key].claim,
             "ours": ours,
             "note": note,
         }
@@ -164,6 +197,114 @@ def _closed_loop_cued(e2: dict[str, Any]) -> tuple[str, str]:
     )
 
 
+def _rate(count: int, runs: int, interval: list[float] | None) -> str:
+    """'k/n [lo, hi]' (the 95% Wilson interval), '-' without runs."""
+    if not runs:
+        return "-"
+    return f"{count}/{runs}" + (
+        "" if interval is None else f" [{interval[0]:.2f}, {interval[1]:.2f}]"
+    )
+
+
+def _apart(a: list[float] | None, b: list[float] | None) -> bool:
+    """Whether two intervals do not overlap."""
+    return a is not None and b is not None and (a[1] < b[0] or b[1] < a[0])
+
+
+def _splitter_cells(memory: dict[str, Any], a: dict[str, Any]) -> tuple[str, str]:
+    cells = memory["cells"]
+    crossings = ", ".join(f"{k} {n}" for k, n in sorted(cells["crossings"].items())) or "none"
+    fraction = memory["splitter_fraction"]
+    ours = (
+        f"splitter {format_value(fraction)} of {cells['units']} units; prospective "
+        f"{format_value(memory['prospective_fraction'])}, retrospective "
+        f"{format_value(memory['retrospective_fraction'])}; place "
+        f"{format_value(memory['place_fraction'])}, head direction "
+        f"{format_value(memory['head_direction_fraction'])}"
+    )
+    measured = (
+        f"The anchor's test on the closed loop of the best run (seed {a['seed']}, "
+        f"{a['steps']} steps; crossings {crossings}), covariates measured in the physics; "
+        f"prospective and retrospective cells from {memory['fractions_from']}. A p-value "
+        "threshold: the fraction grows with the crossings tested."
+    )
+    if fraction is None:
+        return ours, measured + " Too few crossings of both kinds for the test."
+    reading = (
+        " Splitter cells are there, as the anchor finds in its simulated reservoirs."
+        if fraction > 0
+        else " No unit passes the test at this size."
+    )
+    return ours, measured + reading
+
+
+def _lesions(memory: dict[str, Any]) -> tuple[str, str]:
+    rows = memory["lesion"]
+    ours = "; ".join(
+        f"{row['kind']} {row['dose']:.0%}{' refitted' if row['refit'] else ''} "
+        f"{_rate(row['alternating'], row['runs'], row.get('interval'))}"
+        for row in rows
+    )
+    sizes = memory.get("sizes", {})
+    note = (
+        f"Closed loops that alternate ({sizes.get('lesion_steps', '?')} steps from a passage "
+        "of the recorded run) with the units held at 0 and out of the readout; splitter: the "
+        "strongest splitter cells, random: as many random units, readout: the largest "
+        "readout weights."
+    )
+    splitter = {(r["dose"], r["refit"]): r for r in rows if r["kind"] == "splitter"}
+    random = {(r["dose"], r["refit"]): r for r in rows if r["kind"] == "random"}
+    shared = sorted(set(splitter) & set(random))
+    if not shared:
+        return ours, note
+    apart = [k for k in shared if _apart(splitter[k].get("interval"), random[k].get("interval"))]
+    if apart:
+        worse = [k for k in apart if splitter[k]["alternating"] < random[k]["alternating"]]
+        reading = (
+            " Silencing splitter cells ends the alternation more often than silencing as "
+            "many random units: the alternation needs them."
+            if len(worse) == len(apart)
+            else " The splitter and random lesions differ, not always the same way."
+        )
+    else:
+        reading = (
+            " The splitter and random lesions do not differ beyond their intervals at this size."
+        )
+    return ours, note + reading
+
+
+def _transplants(memory: dict[str, Any]) -> tuple[str, str]:
+    t = memory["transplant"]
+    reservoir = _rate(t["follows_reservoir"], t["runs"], t.get("follows_reservoir_interval"))
+    body = _rate(t["follows_body"], t["runs"], t.get("follows_body_interval"))
+    base, reset = t["baseline"], t["reset"]
+    ours = (
+        f"the next decision follows the reservoir {reservoir}, the body {body} (another "
+        f"passage's state: {t['state']['follows_reservoir']}/{t['state']['runs']} the "
+        f"reservoir; another passage's body: {t['body']['follows_reservoir']}/"
+        f"{t['body']['runs']} the reservoir)"
+    )
+    note = (
+        f"At the stem's entry of {base['runs']} passage(s) the reservoir state of a passage "
+        "bound for the other loop is put in (same ESN, same body), and the converse; "
+        f"untouched passages take their own loop in {base['follows_passage']}/{base['runs']}, "
+        f"the mean stem state the body's in {reset['follows_body']}/{reset['runs']}."
+    )
+    ci_reservoir = t.get("follows_reservoir_interval")
+    ci_body = t.get("follows_body_interval")
+    if _apart(ci_reservoir, ci_body):
+        reading = (
+            " The decision follows the reservoir, not the body: the memory is in the "
+            "reservoir, as the paper reads it."
+            if t["follows_reservoir"] > t["follows_body"]
+            else " The decision follows the body, not the reservoir: against the paper's "
+            "reading, the body carries the memory."
+        )
+    else:
+        reading = " Reservoir and body are not told apart beyond their intervals at this size."
+    return ours, note + reading
+
+
 def _robot(report: dict[str, Any]) -> str:
     robot = report.get("robot")
     return "the reference robot" if robot is None else f"the robot `{robot}`"
@@ -204,6 +345,15 @@ def markdown(report: dict[str, Any], reference: dict[str, Any] | None = None) ->
         *rows,
         "",
     ]
+    anchored = [r["result"] for r in report["rows"] if r["key"] in ANCHOR_ROWS]
+    if anchored:
+        lines += [
+            f"The rows {', '.join(anchored)} set the analysed model beside the method of the "
+            "authors' follow-up (Chaix-Eichel et al., bioRxiv 10.1101/2024.06.07.597927), "
+            "not beside the paper, which reports no single units, lesions or transplants; "
+            "rates carry their 95% Wilson interval.",
+            "",
+        ]
     if reference is not None:
         size = reference.get("size", {})
         lines += [
