@@ -69,9 +69,11 @@ def test_report_has_every_row_of_the_papers_table(tiny_study):
         "lesion_doses": [0.0, 0.1], "lesion_runs": 2, "lesion_steps": 800, "lesion_refit": False,
         "transplant_runs": 2, "transplant_steps": 150, "forced_steps": 0,
     }  # fmt: skip
-    assert [(r["kind"], r["dose"]) for r in memory["lesion"]] == [
-        ("none", 0.0), ("splitter", 0.1), ("random", 0.1), ("readout", 0.1)
-    ]  # fmt: skip
+    # A splitter lesion needs the test's ranking: 1,500 steps may have too few crossings.
+    kinds = ("splitter", "random", "readout") if memory["splitter_fraction"] is not None else (
+        "random", "readout")  # fmt: skip
+    lesioned = [(r["kind"], r["dose"]) for r in memory["lesion"]]
+    assert lesioned == [("none", 0.0), *((kind, 0.1) for kind in kinds)]
     assert "splitter_cells" not in memory["cells"]  # The unit lists stay out of the report.
     transplants = next(row for row in report["rows"] if row["key"] == "transplants")
     t = memory["transplant"]

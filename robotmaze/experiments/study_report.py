@@ -224,8 +224,8 @@ def _splitter_cells(memory: dict[str, Any], a: dict[str, Any]) -> tuple[str, str
     )
     measured = (
         f"The anchor's test on the closed loop of the best run (seed {a['seed']}, "
-        f"{a['steps']} steps; crossings {crossings}), covariates measured in the physics; "
-        f"prospective and retrospective cells from {memory['fractions_from']}. A p-value "
+        f"{a['steps']} steps; crossings {crossings}; fractions from: "
+        f"{memory['fractions_from']}), covariates measured in the physics. A p-value "
         "threshold: the fraction grows with the crossings tested."
     )
     if fraction is None:
@@ -348,10 +348,10 @@ def markdown(report: dict[str, Any], reference: dict[str, Any] | None = None) ->
     anchored = [r["result"] for r in report["rows"] if r["key"] in ANCHOR_ROWS]
     if anchored:
         lines += [
-            f"The rows {', '.join(anchored)} set the analysed model beside the method of the "
-            "authors' follow-up (Chaix-Eichel et al., bioRxiv 10.1101/2024.06.07.597927), "
-            "not beside the paper, which reports no single units, lesions or transplants; "
-            "rates carry their 95% Wilson interval.",
+            f"The memory's rows ({'; '.join(anchored)}) set the analysed model beside the "
+            "method of the authors' follow-up (Chaix-Eichel et al., bioRxiv "
+            "10.1101/2024.06.07.597927), not beside the paper, which reports no single "
+            "units, lesions or transplants; rates carry their 95% Wilson interval.",
             "",
         ]
     if reference is not None:
