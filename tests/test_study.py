@@ -312,6 +312,8 @@ def test_the_memory_rows_read_what_was_measured():
     assert "do not differ beyond their intervals" in rows["lesions"]["note"]
     assert "not told apart" in rows["transplants"]["note"]
     assert "Chaix-Eichel et al." in study_report.markdown({**small, "rows": list(rows.values())})
-    # Without the memory (the committed report, or --no-memory): the paper's rows alone.
-    assert [row["key"] for row in study_report.rows(report)] == list(paper.ROWS)
-    assert "Chaix-Eichel" not in study_report.markdown(report)
+    # Without the memory (--no-memory): the paper's rows alone.
+    without = {**report, "analysis": {**report["analysis"], "memory": None}}
+    without["rows"] = study_report.rows(without)
+    assert [row["key"] for row in without["rows"]] == list(paper.ROWS)
+    assert "Chaix-Eichel" not in study_report.markdown(without)
