@@ -177,3 +177,16 @@ def steps_driven(model, result) -> int:
     _, log = drive_alone(model, CLOSED_LOOP_STEPS, start=result["extra"]["closed_loop_start"])
     failure = first_failure(log)
     return CLOSED_LOOP_STEPS if failure is None else failure[0]
+
+
+def slow_log(loop_steps: int, loops: int):
+    """A made-up run of a slow body: a stem pass then a decision every `loop_steps`."""
+    from robotmaze.world.trajectory import Event, Trajectory
+
+    log = Trajectory.empty(loop_steps * (loops + 1))
+    log.events = []
+    for k in range(loops + 1):
+        log.events.append(Event(k * loop_steps + 10, "stem_pass"))
+        if k < loops:
+            log.events.append(Event(k * loop_steps + 60, "decision", "LR"[k % 2]))
+    return log

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import slow_log
 
 from robotmaze.control import loop_time, rollout
 from robotmaze.experiments import bodies
@@ -29,7 +30,6 @@ from robotmaze.reservoir.config import load_config
 from robotmaze.world import robot_family
 from robotmaze.world.maze import arena_layout
 from robotmaze.world.robot import ROBOTS_DIR
-from robotmaze.world.trajectory import Event, Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "bodies.py"
@@ -42,21 +42,10 @@ warmup = 100
 """
 
 
-def _slow_log(loop_steps: int, loops: int) -> Trajectory:
-    """A made-up run of a slow body: a stem pass then a decision every `loop_steps`."""
-    log = Trajectory.empty(loop_steps * (loops + 1))
-    log.events = []
-    for k in range(loops + 1):
-        log.events.append(Event(k * loop_steps + 10, "stem_pass"))
-        if k < loops:
-            log.events.append(Event(k * loop_steps + 60, "decision", "LR"[k % 2]))
-    return log
-
-
 def test_a_slow_body_is_judged_in_its_own_loops():
     """1200 steps a loop: the fixed verdict calls it a stall after 1000 steps and 7000
     steps hold 5 loops; in loops it has the steps for 18 and passes its 3 loops."""
-    log = _slow_log(1200, 3)
+    log = slow_log(1200, 3)
     pace = loop_time.loop_time([e.step for e in log.events if e.kind == "decision"])
     assert pace.budget() == 60 + 19 * 1200 > 7_000
     fixed = {"first_failure_step": 1010, "alternates": False}
@@ -78,7 +67,7 @@ def test_a_slow_body_is_judged_in_its_own_loops():
 
 
 def test_follows_in_loops_asks_the_first_loops_only():
-    log = _slow_log(1200, 3)
+    log = slow_log(1200, 3)
     pace = loop_time.loop_time([e.step for e in log.events if e.kind == "decision"])
     summary = {"decisions_taken": "LRL", "requested": "LRR", "alternates": False}
     two = judged_in_loops(summary, log, 2, pace)

@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import slow_log
 
 from robotmaze.cli import main
 from robotmaze.control import loop_time, rollout
@@ -15,7 +16,6 @@ from robotmaze.errors import UsageError
 from robotmaze.world import robot_family
 from robotmaze.world.robot import ROBOTS_DIR, check_robot, shipped_robots
 from robotmaze.world.task import load
-from robotmaze.world.trajectory import Event, Trajectory
 
 # The traits of a contract robot written outside the project, as a user reported them: a
 # 15 x 15 cm box chassis at 5 cm, sensors on a ring of 9.5 cm at 7 cm height, 5 cm wheels
@@ -227,20 +227,9 @@ def test_a_loop_time_needs_two_decisions():
     }
 
 
-def _slow_log(loop_steps: int, loops: int) -> Trajectory:
-    """A made-up run of a slow body: a stem pass then a decision every `loop_steps`."""
-    log = Trajectory.empty(loop_steps * (loops + 1))
-    log.events = []
-    for k in range(loops + 1):
-        log.events.append(Event(k * loop_steps + 10, "stem_pass"))
-        if k < loops:
-            log.events.append(Event(k * loop_steps + 60, "decision", "LR"[k % 2]))
-    return log
-
-
 def test_a_slow_body_does_not_stall_within_its_own_loop_time():
     """1200 steps a loop: a stall in steps (1000), not one in loops (2.5 loop times)."""
-    log = _slow_log(1200, 3)
+    log = slow_log(1200, 3)
     pace = loop_time.loop_time([e.step for e in log.events if e.kind == "decision"])
     assert loop_time.stall_steps(pace) == 3000
     assert loop_time.stall_steps(loop_time.LoopTime(395.0, 60, 5)) == rollout.STALL_STEPS
