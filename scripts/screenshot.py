@@ -22,6 +22,9 @@ import time
 from pathlib import Path
 
 SETTLE_S = 4.0  # The viewer lays out and uploads the data over a few frames.
+# The headless viewer shows a notice ("Headless viewer running at ...") over the top right
+# corner for some seconds after it starts: the picture waits until it is gone.
+NOTICE_S = 12.0
 LOAD_TIMEOUT_S = 60.0
 # The viewer paints a screenshot within 15 s or gives up; a software-rendered 3D view on a
 # loaded machine may need more than one try.
@@ -61,6 +64,7 @@ def main() -> int:
              "--window-size", args.window_size, "--hide-welcome-screen"],
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
         )  # fmt: skip
+        started = time.monotonic()
         try:
             client = _connect(ViewerClient, f"rerun+http://127.0.0.1:{port}/proxy", viewer)
             client.open(str(args.rrd.resolve()))
@@ -75,7 +79,7 @@ def main() -> int:
                 time.sleep(0.5)
             if args.step is not None:
                 client.set_time(args.timeline, sequence=args.step, play_state="paused")
-            time.sleep(SETTLE_S)
+            time.sleep(max(SETTLE_S, NOTICE_S - (time.monotonic() - started)))
             args.out.parent.mkdir(parents=True, exist_ok=True)
             args.out.write_bytes(_screenshot(client))
             for view in client.get_state().views:

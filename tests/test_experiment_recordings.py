@@ -150,3 +150,14 @@ def test_experiment1_logs_the_open_loop_beside_the_closed_loops(tmp_path):
     assert min(steps["/open_loop/prediction"]) == 0
     assert max(steps["/open_loop/prediction"]) == 3000 - 2500 - 1
     assert max(steps["/best/pose/x"]) <= max(steps["/open_loop/prediction"])
+
+
+def test_a_run_description_names_its_failure_or_says_none():
+    """Not "first failure step None": a run without a failure says so in words."""
+    run = {"steps": 7000, "decisions": "RLRL", "collisions": 0, "first_failure_step": None}
+    text = experiment1_recording._description("best", 3, run)
+    assert "first failure: none." in text and "None" not in text
+    failed = {**run, "first_failure_step": 4940, "first_failure_kind": "collision"}
+    assert "first failure: collision at step 4,940." in experiment1_recording._description(
+        "worst", 1, failed
+    )

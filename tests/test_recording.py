@@ -245,3 +245,22 @@ def test_a_switched_series_is_one_row_per_switch():
     steps, lengths, loops = cue_switches(cues)  # [right, left]; both on: the right one.
     assert steps.tolist() == [1, 3, 4, 5] and lengths.tolist() == [1, 1, 0, 1]
     assert loops == ["R", "L", "R"]
+
+
+def test_every_event_line_starts_with_its_step(tmp_path: pathlib.Path, layout: MazeLayout) -> None:
+    """The events table shows the text alone (a step column is cut in a narrow panel), so
+    each entry's text says the step it happened at."""
+    path = tmp_path / "rollout.rrd"
+    write_rollout(path, layout, _trajectory(STEPS))
+    reader = rrc.RrdReader(path)
+    texts = {}
+    for entity in ("/events/stem_passes", "/events/decisions", "/events/collisions"):
+        chunks = reader.stream().filter(content=entity, is_static=False).to_chunks()
+        batches = [c.to_record_batch() for c in chunks]
+        column = next(n for n in batches[0].schema.names if n.endswith("TextLog:text"))
+        steps = np.concatenate([b.column("step").to_numpy() for b in batches])
+        lines = [t for b in batches for t in b.column(column).to_pylist()]
+        texts[entity] = [(int(s), t[0]) for s, t in zip(steps, lines, strict=True)]
+    assert texts["/events/decisions"] == [(60, "60: decision L"), (210, "210: decision R")]
+    assert texts["/events/stem_passes"] == [(30, "30: stem pass"), (180, "180: stem pass")]
+    assert texts["/events/collisions"] == [(10, "10: collision")]

@@ -38,12 +38,28 @@ def test_the_sensor_plot_shows_its_legend_in_a_corner_on_a_fixed_scale():
     assert _component(sensors, "PlotLegend")[0] == [3]  # Corner2D: LeftBottom
 
 
-def test_the_events_table_has_only_the_step_and_the_text():
+def test_the_events_table_shows_the_text_alone():
+    """The step column is hidden (it was cut to "#1..."): the text starts with the step."""
     events = _by_name(rollout_views.rollout_view())["events"]
     columns = _component(events, "TextLogColumns")
-    assert columns[0] == [{"timeline": "step", "visible": True}]
+    assert columns[0] == [{"timeline": "step", "visible": False}]
     assert [column["kind"] for column in columns[1]] == [3]  # "body" alone
     assert all(column["visible"] for column in columns[1])
+
+
+def test_the_sequence_plots_keep_their_lines_below_the_legend():
+    """The legends sit in the upper left corner, above the lines' range, so that they never
+    cover where the lines start (they did, in the lower left corner)."""
+    height = 5.0
+    views = _by_name(rollout_views.sequence_view("cued/AABB", maze_size=(3.0, height)))
+    decisions = views["requested vs taken (+1 L, -1 R)"]
+    positions = views["x and y [m]"]
+    # (view, the lines' top, the free part of the plot's height its legend needs: 4 lines
+    # or 2, in a plot of 2/9 of the window's height)
+    for view, top_of_lines, free in ((decisions, 1.0, 0.5), (positions, height, 0.3)):
+        assert _component(view, "PlotLegend")[0] == [1]  # Corner2D: LeftTop
+        low, high = _component(view, "ScalarAxis")[0][0]
+        assert (high - top_of_lines) / (high - low) >= free, (low, high)
 
 
 def test_titles_are_short_enough_for_a_third_of_the_window():

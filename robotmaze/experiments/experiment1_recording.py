@@ -51,10 +51,7 @@ def write_recording(
                 layout,
                 run.trajectory,
                 prefix=prefix,
-                description=f"# {prefix} run: seed {run.seed}\n\nESN alone, no tutor walls, "
-                f"{summary['steps']} steps. Decisions `{summary['decisions'] or '-'}`, "
-                f"collisions {summary['collisions']}, first failure step "
-                f"{summary['first_failure_step']}.",
+                description=_description(prefix, run.seed, summary),
                 model=model,
             )
         # On `step` from 0, beside the closed loops (step 0 = the first held-out step), so
@@ -91,4 +88,16 @@ def experiment1_blueprint(
         ),
         panels.time_series_view("open loop (best run)", "/open_loop"),
         panels.text_view("results", "/results"),
+    )
+
+
+def _description(prefix: str, seed: int, summary: dict) -> str:
+    """The description panel of a closed-loop run: its seed, length, decisions, collisions
+    and first failure ("none" when it has none)."""
+    step, kind = summary["first_failure_step"], summary.get("first_failure_kind")
+    failure = "none" if step is None else f"{kind or 'failure'} at step {step:,}"
+    return (
+        f"# {prefix} run: seed {seed}\n\nESN alone, no tutor walls, {summary['steps']:,} "
+        f"steps. Decisions `{summary['decisions'] or '-'}`, collisions "
+        f"{summary['collisions']}, first failure: {failure}."
     )

@@ -1,6 +1,8 @@
 """A rollout's events in Rerun: stem passes, decisions and collision onsets.
 
-Each kind is sent in columns on the `step` timeline, as a text log entry and, for stem passes
+Each kind is sent in columns on the `step` timeline, as a text log entry that starts with its
+step (`event_text`: the events table shows the text alone, as a step column would be cut
+in a narrow panel, Rerun having no column width) and, for stem passes
 and decisions, a marker on the plots (`events/stem_passes`, `events/decisions`); decisions are
 also labelled on the map (`maze/decisions`), collision onsets logged as warnings
 (`events/collisions`). `rollout_log.log_rollout` calls it after the time series.
@@ -22,6 +24,11 @@ STEM_PASS_COLOR = (120, 120, 120)
 COLLISION_COLOR = (220, 0, 0)
 
 
+def event_text(step: int, text: str) -> str:
+    """The events table's line of an event at `step`: the step, then what happened."""
+    return f"{step:,}: {text}"
+
+
 def log_events(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> None:
     """Stem passes, decisions and collision onsets as text, plot markers and map labels."""
     stem = [e.step for e in trajectory.events if e.kind == STEM_PASS]
@@ -30,7 +37,10 @@ def log_events(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> 
             _join(prefix, "events/stem_passes"),
             indexes=[rr.TimeColumn(TIMELINE, sequence=stem)],
             columns=[
-                *rr.TextLog.columns(text=["stem pass"] * len(stem), level=["INFO"] * len(stem)),
+                *rr.TextLog.columns(
+                    text=[event_text(step, "stem pass") for step in stem],
+                    level=["INFO"] * len(stem),
+                ),
                 *rr.Scalars.columns(scalars=np.zeros(len(stem))),
             ],
             strict=True,
@@ -45,7 +55,7 @@ def log_events(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> 
             indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
             columns=[
                 *rr.TextLog.columns(
-                    text=[f"decision {label}" for label in labels],
+                    text=[event_text(e.step, f"decision {e.label}") for e in decisions],
                     level=["INFO"] * len(labels),
                     color=colors,
                 ),
@@ -74,7 +84,7 @@ def log_events(rec: rr.RecordingStream, trajectory: Trajectory, prefix: str) -> 
             _join(prefix, "events/collisions"),
             indexes=[rr.TimeColumn(TIMELINE, sequence=onsets)],
             columns=rr.TextLog.columns(
-                text=["collision"] * onsets.size,
+                text=[event_text(int(step), "collision") for step in onsets],
                 level=["WARN"] * onsets.size,
                 color=np.tile(np.uint8(COLLISION_COLOR), (onsets.size, 1)),
             ),

@@ -5,7 +5,7 @@ takes the rollout's `prefix`, so several rollouts of one recording get a layout 
 
 Each layout is made to be read in a 1600 x 1000 window: short view titles, the sensors'
 plot tall enough for its legend of 8 beside the lines, the events table with only the
-step and the text, and, when the robot's name is given, a 3D camera that follows the
+text (which starts with the step), and, when the robot's name is given, a 3D camera that follows the
 robot's chassis close enough to see its wheels and rays.
 """
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 import mujoco
 import rerun as rr
 import rerun.blueprint as rrb
+import rerun.blueprint.encodings as rrbe
 
 from robotmaze.recording import scene3d
 from robotmaze.world.maze import MAP_MARGIN_M
@@ -28,6 +29,13 @@ CHASSIS_GEOM = "chassis_visual"
 # the maze's walls never hide the robot, close enough that it fills part of the view.
 FOLLOW_EYE_OFFSET_M = (0.0, -0.7, 1.9)
 SENSOR_RANGE = (0.0, 1.05)  # y range of the sensors' plot (1 = nothing in range).
+# The sequence views' plots keep their lines in the lower part and the legend (in the upper
+# left corner) above them, so that it never covers where the lines start: the decisions,
+# cues and request (+1 L, -1 R) under a legend of four lines; x and y [m], up to the maze's
+# height, under a legend of two.
+DECISION_PLOT_RANGE = (-1.2, 5.0)
+POSITION_PLOT_HEADROOM = 1.5  # The x-and-y plot's top, as a multiple of the maze's height.
+POSITION_PLOT_FLOOR_M = -0.2
 # The shipped arena's (width, height) [m] (its compiled `MazeLayout.size`; a test checks):
 # the views' default, for callers without a compiled maze at hand.
 MAZE_SIZE_M = (3.0, 5.0)
@@ -43,20 +51,35 @@ def view_path(prefix: str, path: str) -> str:
     return "/" + entity_path(prefix, path)
 
 
-def series_view(prefix: str, name: str, *paths: str) -> rrb.TimeSeriesView:
-    """A time-series view of the rollout under `prefix` showing the entities `paths`."""
+def series_view(
+    prefix: str,
+    name: str,
+    *paths: str,
+    y_range: tuple[float, float] | None = None,
+    legend: str | None = None,
+) -> rrb.TimeSeriesView:
+    """A time-series view of the rollout under `prefix` showing the entities `paths`, on the
+    y range `y_range` and with the legend in the corner `legend` (Rerun's defaults if None)."""
     return rrb.TimeSeriesView(
-        name=name, origin=view_path(prefix, ""), contents=[view_path(prefix, p) for p in paths]
+        name=name,
+        origin=view_path(prefix, ""),
+        contents=[view_path(prefix, p) for p in paths],
+        axis_y=None if y_range is None else rrb.ScalarAxis(range=y_range),
+        plot_legend=None if legend is None else rrb.PlotLegend(corner=legend),
     )
 
 
 def events_view(prefix: str = "") -> rrb.TextLogView:
-    """The rollout's events (stem passes, decisions, collisions) as a table of two columns,
-    the step and the text, so that neither is cut in a narrow panel."""
+    """The rollout's events (stem passes, decisions, collisions) as a table of one column,
+    the text, which starts with the step (`rollout_events.event_text`): Rerun sizes a table's
+    columns itself, and a step column beside the text is cut to "#1..." in a narrow panel."""
     return rrb.TextLogView(
         name="events",
         origin=view_path(prefix, "events"),
-        columns=rrb.TextLogColumns(timeline_columns=[TIMELINE], text_log_columns=["body"]),
+        columns=rrb.TextLogColumns(
+            timeline_columns=[rrbe.TimelineColumn(TIMELINE, visible=False)],
+            text_log_columns=["body"],
+        ),
     )
 
 
@@ -205,17 +228,28 @@ def sequence_view(
     the 3D scene beside it when `scene`, following `robot` if named), x and y over time
     (the paper's figure 7), and the requested letter against the decisions taken (+1 L,
     -1 R) with the cues."""
+    positions = series_view(
+        prefix,
+        "x and y [m]",
+        "pose/x",
+        "pose/y",
+        y_range=(POSITION_PLOT_FLOOR_M, POSITION_PLOT_HEADROOM * maze_size[1]),
+        legend="LeftTop",
+    )
+    decisions = series_view(
+        prefix,
+        "requested vs taken (+1 L, -1 R)",
+        "series/requested",
+        "events/decisions",
+        "cues",
+        y_range=DECISION_PLOT_RANGE,
+        legend="LeftTop",
+    )
     return rrb.Vertical(
         maps(prefix, maze_size=maze_size, name=name or prefix or "maze", scene=scene, robot=robot),
-        series_view(prefix, "x and y [m]", "pose/x", "pose/y"),
-        series_view(
-            prefix,
-            "requested vs taken (+1 L, -1 R)",
-            "series/requested",
-            "events/decisions",
-            "cues",
-        ),
-        row_shares=[3, 1, 1],
+        positions,
+        decisions,
+        row_shares=[5, 2, 2],
         name=name or prefix or "rollout",
     )
 
