@@ -112,6 +112,28 @@ def test_experiment1_script_writes_the_promised_keys(workdir):
     assert {"/best/maze/robot", "/worst/maze/robot", "/open_loop/prediction", "/results"} <= paths
 
 
+def test_experiment1_judged_in_loops_drives_the_budget_of_the_datas_pace(workdir):
+    """With --loops the closed loop lasts the steps the body needs for K loops at the pace
+    of its tutor data, and each run carries its verdict in loops."""
+    from robotmaze.control import loop_time
+
+    result = _run("-m", "robotmaze", "experiment1", "--runs", "2", "--data", "data.npz",
+                  "--config", "small.toml", "--loops", "1", "--workers", "1",
+                  "--out", "loops/experiment1.json", "--rrd", "loops/experiment1.rrd",
+                  "--analysis-steps", "0", cwd=workdir)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    closed = json.loads((workdir / "loops" / "experiment1.json").read_text())["closed_loop"]
+    data = dataset.Dataset.load(workdir / "data.npz")
+    assert closed["loops"] == 1
+    assert closed["steps"] == loop_time.loop_time(data.decision_steps).budget(1) < 7000
+    assert [v["loops_asked"] for v in closed["loop_verdict"]] == [1, 1]
+    passed = [v["success"] for v in closed["loop_verdict"]]
+    assert closed["alternating_runs"] == sum(passed)
+    assert "complete 1 alternating loops" in result.stdout
+    report = (workdir / "loops" / "experiment1.md").read_text()
+    assert f"runs complete 1 alternating loops (within {closed['steps']} steps" in report
+
+
 def test_run_jobs_returns_results_in_job_order_and_reports_each():
     seen = []
     jobs = [functools.partial(operator.pow, 2, k) for k in range(6)]

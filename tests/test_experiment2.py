@@ -101,3 +101,36 @@ def test_requested_series_switches_after_each_decision():
 def test_sequence_accuracy_counts_matching_decisions():
     assert itinerary.sequence_accuracy("LLRR", "LRRR") == 0.75
     assert itinerary.sequence_accuracy("", "") is None
+
+
+def test_judged_in_loops_each_esn_drives_the_budget_of_its_own_datas_pace(tmp_path):
+    """With `loops` the cued ESN's closed loops last the budget at the pace of the cued
+    dataset, the control's at the pace of its own, and each summary carries its verdict."""
+    from conftest import SMALL_CUED_ESN_TOML, SMALL_ESN_TOML
+
+    from robotmaze.control import loop_time
+    from robotmaze.experiments import experiment2
+    from robotmaze.learning import dataset
+    from robotmaze.reservoir.config import load_config
+
+    (tmp_path / "cued.toml").write_text(SMALL_CUED_ESN_TOML)
+    (tmp_path / "uncued.toml").write_text(SMALL_ESN_TOML)
+    sequence = closed_loop.training_sequence(2)
+    cued_data, _ = dataset.generate(steps=3600, seed=2, sequence=sequence, progress=False)
+    uncued_data, _ = dataset.generate(steps=3600, seed=2, progress=False)
+    run = experiment2.run_seed(
+        cued_data, uncued_data, 0, 7000, sequences=("AABB",), control_sequences=("AABB",),
+        cued_config=load_config(tmp_path / "cued.toml"),
+        uncued_config=load_config(tmp_path / "uncued.toml"), loops=1,
+    )  # fmt: skip
+    for summary, data in ((run.cued["AABB"], cued_data), (run.uncued["AABB"], uncued_data)):
+        assert summary["steps"] == loop_time.loop_time(data.decision_steps).budget(1) < 7000
+        assert summary["loop_verdict"]["loops_asked"] == 1
+        # Followed: its first decision took the requested loop, with no failure before.
+        first = summary["decisions_taken"][:1] == summary["requested"][:1]
+        assert not summary["follows"] or first
+    results = experiment2.measured(
+        [run], load_config(tmp_path / "cued.toml"), cued_data, uncued_data, {}
+    )
+    assert results["loops"] == 1
+    assert "judged in their first 1 decisions" in experiment2.markdown(results)

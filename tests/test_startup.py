@@ -80,7 +80,7 @@ def test_check_robot_imports_the_simulation_only():
 def test_the_parsers_defaults_are_their_modules_constants():
     from robotmaze.analysis import collect, lesions, memory
     from robotmaze.cli import defaults
-    from robotmaze.control import rollout
+    from robotmaze.control import loop_time, rollout
     from robotmaze.experiments import study
     from robotmaze.learning import dataset
     from robotmaze.reservoir import config
@@ -97,6 +97,8 @@ def test_the_parsers_defaults_are_their_modules_constants():
     assert defaults.LESION_RUNS == memory.DEFAULT_LESION_RUNS
     assert defaults.LESION_STEPS == lesions.LESION_STEPS
     assert defaults.TRANSPLANT_RUNS == memory.DEFAULT_TRANSPLANT_RUNS
+    assert defaults.LOOPS == loop_time.DEFAULT_LOOPS
+    assert defaults.MAX_CLOSED_LOOP_STEPS == loop_time.MAX_CLOSED_LOOP_STEPS
 
 
 def test_import_robotmaze_loads_no_heavy_module():

@@ -317,3 +317,22 @@ def test_the_memory_rows_read_what_was_measured():
     without["rows"] = study_report.rows(without)
     assert [row["key"] for row in without["rows"]] == list(paper.ROWS)
     assert "Chaix-Eichel" not in study_report.markdown(without)
+
+
+def test_a_study_judged_in_loops_says_so_in_every_closed_loop_row():
+    """With `--loops` the report's size line, experiment 1's rows and experiment 2's row
+    say the loops the closed loops were judged in, not a fixed number of steps."""
+    report = _committed_report()
+    for part in ("experiment1", "experiment1_paper"):
+        report[part]["closed_loop"] = {**report[part]["closed_loop"], "loops": 18, "steps": 9000}
+    report["experiment2"] = {**report["experiment2"], "loops": 18, "steps": 9100}
+    report["rows"] = study_report.rows(report)
+    text = study_report.markdown(report)
+    assert "closed loops judged in 18 loops at the pace of the tutor data" in text
+    assert "complete 18 alternating loops (within 9000 steps" in text
+    assert "judged in their first 18 decisions (the cued ESN's runs: 9100 steps" in text
+    assert "alternate for 9000 steps" not in text
+    options = study.Options(loops=18)
+    assert options.loops == 18 and options.max_closed_loop_steps == 30_000
+    with pytest.raises(UsageError, match="loops"):
+        study.Options(loops=0)

@@ -11,6 +11,7 @@ import argparse
 import os
 from pathlib import Path
 
+from robotmaze.cli import defaults
 from robotmaze.cli.defaults import MAX_STEPS
 from robotmaze.errors import argparse_type, check_nonnegative, check_seed
 from robotmaze.experiments import dask_backend
@@ -91,6 +92,26 @@ def add_run_arguments(
     p.add_argument("--closed-loop-steps", type=steps, default=closed_loop_steps)
     p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1)
     add_scheduler_argument(p)
+
+
+def add_loop_arguments(p: argparse.ArgumentParser) -> None:
+    """--loops K and --max-closed-loop-steps: each closed loop judged in loops at the pace of
+    its body's tutor data (`control.loop_time`), not over --closed-loop-steps."""
+    p.add_argument(
+        "--loops",
+        type=positive_int,
+        help="judge each closed loop in K loops, not steps: it drives the steps its body needs "
+        "for K loops at the pace of its tutor data (the median steps between decisions) and "
+        "alternates when K loops are completed, alternating, with no failure before the "
+        f"K-th ends; --closed-loop-steps is then unused (e.g. --loops {defaults.LOOPS}, about "
+        "the reference robot's loops in 7000 steps; default: judged in steps)",
+    )
+    p.add_argument(
+        "--max-closed-loop-steps",
+        type=steps,
+        default=defaults.MAX_CLOSED_LOOP_STEPS,
+        help="with --loops, the longest closed loop (a very slow body's budget is cut to it)",
+    )
 
 
 def add_scheduler_argument(p: argparse.ArgumentParser) -> None:

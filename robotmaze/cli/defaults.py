@@ -19,5 +19,8 @@ LESION_DOSES = (0.10,)  # analysis.memory.DEFAULT_LESION_DOSES: `analyse --lesio
 LESION_RUNS = 1  # analysis.memory.DEFAULT_LESION_RUNS: `analyse --lesion-runs`.
 LESION_STEPS = 800  # analysis.lesions.LESION_STEPS: `analyse --lesion-steps`.
 TRANSPLANT_RUNS = 1  # analysis.memory.DEFAULT_TRANSPLANT_RUNS: `analyse --transplant-runs`.
+LOOPS = 18  # control.loop_time.DEFAULT_LOOPS: the loops `--loops` is shown with.
+# control.loop_time.MAX_CLOSED_LOOP_STEPS: `--max-closed-loop-steps`.
+MAX_CLOSED_LOOP_STEPS = 30_000
 # experiments.study.REFERENCE_REPORT: the committed study report `study --compare-with` shows.
 STUDY_REFERENCE = Path(__file__).resolve().parents[2] / "results" / "study.json"

@@ -20,6 +20,7 @@ from typing import Any
 
 from robotmaze.cli.arguments import (
     add_esn_arguments,
+    add_loop_arguments,
     add_output_arguments,
     add_run_arguments,
     add_scheduler_argument,
@@ -56,6 +57,8 @@ OPTION_FLAGS: dict[str, dict[str, str]] = {
         "seed": "seed",
         "data": "data",
         "analysis_steps": "analysis_steps",
+        "loops": "loops",
+        "max_closed_loop_steps": "max_closed_loop_steps",
     },
     "experiment2": {
         "runs": "runs",
@@ -68,6 +71,8 @@ OPTION_FLAGS: dict[str, dict[str, str]] = {
         "config": "config",
         "robot": "robot",
         "seed": "seed",
+        "loops": "loops",
+        "max_closed_loop_steps": "max_closed_loop_steps",
     },
     "robustness": {
         "robots": "robots",
@@ -114,6 +119,8 @@ OPTION_FLAGS: dict[str, dict[str, str]] = {
         "compare_with": "compare_with",
         "memory": "memory",
         "progress": "progress",
+        "loops": "loops",
+        "max_closed_loop_steps": "max_closed_loop_steps",
     },
 }
 # Flags of every experiment command that are not options: where the outputs go, how the
@@ -195,13 +202,14 @@ def _reports_failed_runs(command: Callable[[argparse.Namespace], int]) -> Callab
 @_reports_failed_runs
 def _cmd_experiment1(args: argparse.Namespace) -> int:
     from robotmaze.experiments import experiment1
+    from robotmaze.experiments.report_text import alternation_verdict
 
     results = _execute("experiment1", experiment1, args)
     cl = results["closed_loop"]
     print(
         f"{_open_loop_line(results, cl['runs'])}\n"
-        f"closed loop: {cl['alternating_runs']} of {cl['runs']} runs alternate for "
-        f"{args.closed_loop_steps} steps\n{args.out}  {args.rrd}  ({_seconds(results):.0f} s)"
+        f"closed loop: {cl['alternating_runs']} of {cl['runs']} runs "
+        f"{alternation_verdict(cl)}\n{args.out}  {args.rrd}  ({_seconds(results):.0f} s)"
     )
     return 0
 
@@ -284,6 +292,7 @@ def _add_experiment1(sub: Any) -> None:
         "(or do not).",
     )
     add_run_arguments(p, runs=EXPERIMENT1_RUNS, closed_loop_steps=CLOSED_LOOP_STEPS)
+    add_loop_arguments(p)
     add_esn_arguments(
         p,
         config=DEFAULT_UNCUED_PRESET,
@@ -309,6 +318,7 @@ def _add_experiment2(sub: Any) -> None:
         "follows any sequence.",
     )
     add_run_arguments(p, runs=EXPERIMENT2_RUNS, closed_loop_steps=CLOSED_LOOP_STEPS)
+    add_loop_arguments(p)
     p.add_argument(
         "--sequences",
         nargs="+",
@@ -457,6 +467,7 @@ def _add_study(sub: Any) -> None:
     p.add_argument("--cued-runs", type=positive_int, help="override: cued ESN runs")
     p.add_argument("--closed-loop-steps", type=steps, help="override: closed-loop steps per run")
     p.add_argument("--analysis-steps", type=steps, help="override: steps of the reservoir analysis")
+    add_loop_arguments(p)
     p.add_argument(
         "--memory",
         action=argparse.BooleanOptionalAction,

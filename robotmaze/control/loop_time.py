@@ -30,6 +30,7 @@ BUDGET_SLACK_LOOPS = 1.0
 # No stem pass for this many loop times is a stall: `rollout.STALL_STEPS` (1000) is about
 # 2.5 loops of the reference robot (about 395 steps a loop).
 STALL_LOOPS = 2.5
+MAX_CLOSED_LOOP_STEPS = 30_000  # The longest budget: 18 loops at up to about 1500 steps a loop.
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +72,25 @@ def loop_time(decision_steps: Sequence[int] | np.ndarray) -> LoopTime:
     if np.any(intervals <= 0):
         raise UsageError("decision steps must increase")
     return LoopTime(float(np.median(intervals)), int(steps[0]), len(intervals))
+
+
+def run_length(
+    decision_steps: Sequence[int] | np.ndarray,
+    steps: int,
+    loops: int | None,
+    max_steps: int = MAX_CLOSED_LOOP_STEPS,
+) -> tuple[int, LoopTime | None]:
+    """How long a closed loop on a body runs and the pace it is judged at: `steps` and no
+    pace (judged over all its steps) when `loops` is None; else the budget for `loops`
+    loops at the pace of the body's tutor data (its `decision_steps`), at most `max_steps`.
+
+    Raises:
+      UsageError: when the tutor data has fewer than two decisions (no pace to measure).
+    """
+    if loops is None:
+        return steps, None
+    pace = loop_time(decision_steps)
+    return min(pace.budget(loops), max_steps), pace
 
 
 def step_budget(decision_steps: Sequence[int] | np.ndarray, loops: int = DEFAULT_LOOPS) -> int:

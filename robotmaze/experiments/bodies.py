@@ -67,7 +67,7 @@ MAX_PROBE_STEPS = 5_000  # The probe doubles up to this before the tutor is deem
 # 5,000 steps after its 45,000 to fit, about 13 loops of the reference robot (about 395
 # steps a loop).
 TEST_LOOPS = 13
-MAX_CLOSED_LOOP_STEPS = 30_000  # 18 loops at up to about 1500 steps a loop.
+MAX_CLOSED_LOOP_STEPS = loop_time.MAX_CLOSED_LOOP_STEPS
 # The wheel step response: at rest for `robot_family.SETTLE_S`, then the paper's forward
 # speed commanded on both wheels for `WHEEL_RESPONSE_S`; the last `SETTLED_SHARE` of it is
 # the speed reached, and the lag is the time to (1 - 1/e) of that (a first-order time

@@ -4,7 +4,11 @@ For each seed: build an ESN, fit it on the first `train_steps` of the tutor data
 test it open loop on the rest (NRMSE, R2), then let it drive the robot alone, without
 tutor walls, from where training ended with the reservoir state carried over, for
 `closed_loop_steps`. A run *alternates* when it makes no repeated decision, no
-collision and no off-course move. Runs are independent and go to worker processes.
+collision and no off-course move. With `loops` the run is judged in loops instead
+(`control.loop_time`): it drives the steps the body needs for that many loops at the pace
+of its tutor data (at most `max_closed_loop_steps`) and alternates when those loops are
+completed, alternating, with no failure before the last ends, so a slow body is asked
+for as many loops as a fast one. Runs are independent and go to worker processes.
 
 The experiment (`engine`'s protocol): `Options`, `run` (the runs and the reservoir
 analysis of the best one), `summarize` (the results JSON, whose keys stay fixed so results
@@ -25,13 +29,15 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze.errors import UsageError
+from robotmaze.control import loop_time
+from robotmaze.errors import UsageError, check_int
 from robotmaze.experiments import analysis_pipeline, jobs, paper
-from robotmaze.experiments.closed_loop import drive_recorded, follow
+from robotmaze.experiments.closed_loop import drive_recorded, follow, judged_in_loops
 from robotmaze.experiments.engine import Outcome, Writer, completed
 from robotmaze.experiments.experiment1_recording import write_recording
 from robotmaze.experiments.inputs import generate_datasets, model_bytes
 from robotmaze.experiments.jobs import best_and_worst_kept
+from robotmaze.experiments.report_text import alternation_verdict
 from robotmaze.experiments.run_statistics import mean_timings, mean_var
 from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.progress import OnSteps
@@ -62,6 +68,8 @@ _PER_RUN_KEYS = (
     "collisions",
     "alternation_accuracy",
 )
+# With `loops`, each run's verdict in loops (`loop_time.LoopVerdict.to_dict`) is listed too.
+LOOP_VERDICT = "loop_verdict"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,21 +114,29 @@ def run_seed(
     control_sequences: Sequence[str] = (),
     save_model: bool = False,
     on_steps: OnSteps | None = None,
+    loops: int | None = None,
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS,
 ) -> RunResult:
     """Trains one ESN and drives with it, then (from the same start) asks it for each of
     `control_sequences` (an ESN that takes no cues: that same closed loop, scored against
     each, `closed_loop.follow`). With `keep`, the rollouts and predictions stay; with
     `save_model`, the result holds the ESN's model file bytes. `on_steps` is told the
-    reservoir and closed-loop steps as they are done (`run_steps` of them)."""
+    reservoir and closed-loop steps as they are done (`run_steps` of them). With `loops`,
+    the closed loops are as long as `loop_time.run_length` says and judged in loops."""
     started = time.perf_counter()
     model, result = train(data, config, seed, on_steps=on_steps)
     trained = time.perf_counter()
     start = result["extra"]["closed_loop_start"]
     checkpoint = model.checkpoint()
+    steps, pace = loop_time.run_length(
+        data.decision_steps, closed_loop_steps, loops, max_closed_loop_steps
+    )
     driven = drive_recorded(
-        model, start, closed_loop_steps, robot=robot, perturb=perturb, seed=seed, on_steps=on_steps
+        model, start, steps, robot=robot, perturb=perturb, seed=seed, on_steps=on_steps
     )
     summary, log = driven.summary, driven.trajectory
+    if pace is not None:
+        summary = judged_in_loops(summary, log, loops, pace)
     model.restore(checkpoint)
     saved = model_bytes(model, {"closed_loop_start": start}) if save_model else None
     timings = {
@@ -134,13 +150,15 @@ def run_seed(
         start,
         control_sequences,
         seed,
-        closed_loop_steps,
+        steps,
         robot=robot,
         perturb=perturb,
         keep=keep,
         prefix="uncued",
         driven=driven,
         on_steps=on_steps,
+        pace=pace,
+        loops=loop_time.DEFAULT_LOOPS if loops is None else loops,
     )
     return RunResult(
         seed=seed,
@@ -155,10 +173,19 @@ def run_seed(
     )
 
 
-def run_steps(data: Dataset, closed_loop_steps: int) -> int:
+def run_steps(
+    data: Dataset,
+    closed_loop_steps: int,
+    loops: int | None = None,
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS,
+) -> int:
     """The steps `run_seed` counts: the dataset's reservoir steps (fit and test) and one
-    closed loop (the control sequences re-score it)."""
-    return data.steps + closed_loop_steps
+    closed loop (the control sequences re-score it), as long as `loop_time.run_length`
+    says."""
+    steps, _ = loop_time.run_length(
+        data.decision_steps, closed_loop_steps, loops, max_closed_loop_steps
+    )
+    return data.steps + steps
 
 
 def drive_seeds(
@@ -175,10 +202,12 @@ def drive_seeds(
     save_model: bool = False,
     progress: bool = True,
     description: str = "ESN runs",
+    loops: int | None = None,
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS,
 ) -> list[RunResult]:
     """`run_seed` for seeds `seed`, `seed + 1`, ... in worker processes (or on the Dask
     cluster at `scheduler`), in seed order; with `save_model`, the best run holds its
-    ESN's model file bytes.
+    ESN's model file bytes; with `loops`, judged in loops (`run_seed`).
 
     Only the best and the worst run (`score`) keep their rollouts, for the recordings.
 
@@ -194,6 +223,8 @@ def drive_seeds(
         keep=True,
         control_sequences=control_sequences,
         save_model=save_model,
+        loops=loops,
+        max_closed_loop_steps=max_closed_loop_steps,
     )
     return jobs.run_seeds(
         job,
@@ -203,7 +234,7 @@ def drive_seeds(
         description=description,
         progress=progress,
         keep=_best_and_worst,
-        steps=run_steps(data, closed_loop_steps),
+        steps=run_steps(data, closed_loop_steps, loops, max_closed_loop_steps),
     )
 
 
@@ -247,6 +278,8 @@ def measured(
 ) -> dict[str, Any]:
     """Open-loop table, closed-loop counts, config, seeds and timings of the runs."""
     closed = [r.closed_loop for r in runs]
+    judged = bool(closed) and LOOP_VERDICT in closed[0]
+    in_loops = {LOOP_VERDICT: [c[LOOP_VERDICT] for c in closed]} if judged else {}
     return {
         "open_loop": {
             **{key: mean_var(r.open_loop[key] for r in runs) for key in OPEN_LOOP_KEYS},
@@ -258,6 +291,8 @@ def measured(
             "alternating_runs": sum(c["alternates"] for c in closed),
             **{key: [c[key] for c in closed] for key in _PER_RUN_KEYS},
             "steps": closed[0]["steps"] if closed else 0,
+            "loops": closed[0][LOOP_VERDICT]["loops_asked"] if judged else None,
+            **in_loops,
         },
         "config": config.to_dict(),
         "seeds": [r.seed for r in runs],
@@ -288,7 +323,7 @@ def markdown(results: dict[str, Any]) -> str:
     )
     return (
         "# Experiment 1: open loop\n\n" + "\n".join(rows) + "\n\n# Closed loop\n\n"
-        f"{cl['alternating_runs']} of {cl['runs']} runs alternate for {cl['steps']} steps "
+        f"{cl['alternating_runs']} of {cl['runs']} runs {alternation_verdict(cl)} "
         "with no collision, no repeated decision and no off-course move.\n\n"
         "| seed | decisions | first failure | collisions |\n|---|---|---|---|\n"
         + "\n".join(
@@ -316,6 +351,9 @@ class Options:
       seed: the tutor data's seed and the first ESN's.
       data: a tutor dataset file to use instead of generating one.
       analysis_steps: closed-loop steps of the reservoir analysis of the best run (0: none).
+      loops: judge each closed loop in this many loops at the pace of the tutor data
+        (`loop_time.run_length`) instead of over `closed_loop_steps` (None).
+      max_closed_loop_steps: with `loops`, the longest closed loop.
     """
 
     runs: int = DEFAULT_RUNS
@@ -328,6 +366,13 @@ class Options:
     seed: int = 0
     data: Path | None = None
     analysis_steps: int = analysis_pipeline.DEFAULT_STEPS
+    loops: int | None = None
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS
+
+    def __post_init__(self) -> None:
+        if self.loops is not None:
+            check_int(self.loops, "loops", 1, 10_000)
+        check_int(self.max_closed_loop_steps, "max closed-loop steps", 1, 10_000_000)
 
 
 def run(options: Options) -> Outcome[RunResult]:
@@ -375,6 +420,8 @@ def run(options: Options) -> Outcome[RunResult]:
             scheduler=options.scheduler,
             robot=options.robot,
             save_model=options.analysis_steps > 0,
+            loops=options.loops,
+            max_closed_loop_steps=options.max_closed_loop_steps,
         )
     )
     timings = {

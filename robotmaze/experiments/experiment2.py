@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze.errors import UsageError
+from robotmaze.control import loop_time
+from robotmaze.errors import UsageError, check_int
 from robotmaze.experiments import jobs, paper
 from robotmaze.experiments.closed_loop import (
     check_sequences,
@@ -37,7 +38,7 @@ from robotmaze.experiments.engine import Outcome, completed
 from robotmaze.experiments.experiment2_recording import write_recording
 from robotmaze.experiments.inputs import cued_config, generate_datasets
 from robotmaze.experiments.jobs import best_and_worst_kept
-from robotmaze.experiments.report_text import format_value
+from robotmaze.experiments.report_text import format_value, run_length
 from robotmaze.experiments.run_statistics import mean_of_scored, mean_timings, mean_var
 from robotmaze.learning.dataset import Dataset
 from robotmaze.learning.progress import OnSteps
@@ -91,16 +92,27 @@ def run_seed(
     perturb: str | None = None,
     keep: bool = False,
     on_steps: OnSteps | None = None,
+    loops: int | None = None,
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS,
 ) -> RunResult:
     """Trains the cued ESN (and, given `uncued_data`, the uncued control) with `seed` and
     lets each drive `steps` steps per requested sequence; `on_steps` is told the reservoir
-    and closed-loop steps as they are done (`run_steps` of them)."""
+    and closed-loop steps as they are done (`run_steps` of them). With `loops`, each ESN's
+    closed loops are as long as `loop_time.run_length` says at the pace of its own dataset,
+    and a sequence is followed when its first `loops` decisions are
+    (`closed_loop.follows_in_loops`)."""
     started = time.perf_counter()
     config = cued_config or load_config(CUED_CONFIG)
     model, result = train(cued_data, config, seed, on_steps=on_steps)
     options = {"robot": robot, "perturb": perturb, "keep": keep, "on_steps": on_steps}
+    judged = {"loops": loop_time.DEFAULT_LOOPS if loops is None else loops}
     start = result["extra"]["closed_loop_start"]
-    cued, trajectories = follow(model, start, sequences, seed, steps, prefix="cued", **options)
+    length, pace = loop_time.run_length(
+        cued_data.decision_steps, steps, loops, max_closed_loop_steps
+    )
+    cued, trajectories = follow(
+        model, start, sequences, seed, length, prefix="cued", pace=pace, **judged, **options
+    )
     cued_done = time.perf_counter()
     uncued: dict[str, dict[str, Any]] = {}
     if uncued_data is not None and control_sequences:
@@ -108,8 +120,19 @@ def run_seed(
             uncued_data, uncued_config or load_config(UNCUED_CONFIG), seed, on_steps=on_steps
         )
         start = control_result["extra"]["closed_loop_start"]
+        length, pace = loop_time.run_length(
+            uncued_data.decision_steps, steps, loops, max_closed_loop_steps
+        )
         uncued, more = follow(
-            control, start, control_sequences, seed, steps, prefix="uncued", **options
+            control,
+            start,
+            control_sequences,
+            seed,
+            length,
+            prefix="uncued",
+            pace=pace,
+            **judged,
+            **options,
         )
         trajectories.update(more)
     return RunResult(
@@ -133,12 +156,19 @@ def run_steps(
     steps: int,
     sequences: Sequence[str],
     control_sequences: Sequence[str],
+    loops: int | None = None,
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS,
 ) -> int:
     """The steps `run_seed` counts: each dataset's reservoir steps, a closed loop per
-    requested sequence of the cued ESN, and the uncued control's one (`closed_loop.drives`)."""
-    total = cued_data.steps + steps * drives(True, sequences)
+    requested sequence of the cued ESN, and the uncued control's one (`closed_loop.drives`),
+    each as long as `loop_time.run_length` says."""
+
+    def length(data: Dataset) -> int:
+        return loop_time.run_length(data.decision_steps, steps, loops, max_closed_loop_steps)[0]
+
+    total = cued_data.steps + length(cued_data) * drives(True, sequences)
     if uncued_data is not None and control_sequences:
-        total += uncued_data.steps + steps * drives(False, control_sequences)
+        total += uncued_data.steps + length(uncued_data) * drives(False, control_sequences)
     return total
 
 
@@ -157,9 +187,11 @@ def drive_seeds(
     robot: str | None = None,
     progress: bool = True,
     description: str = "ESN runs",
+    loops: int | None = None,
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS,
 ) -> list[RunResult]:
     """`run_seed` for seeds `seed`, `seed + 1`, ... in worker processes (or on the Dask
-    cluster at `scheduler`), in seed order.
+    cluster at `scheduler`), in seed order; with `loops`, judged in loops (`run_seed`).
 
     Only the best run (`score`) keeps its rollouts, for the recording.
 
@@ -176,6 +208,8 @@ def drive_seeds(
         cued_config=config,
         robot=robot,
         keep=True,
+        loops=loops,
+        max_closed_loop_steps=max_closed_loop_steps,
     )
     seeds = range(seed, seed + runs)
     return jobs.run_seeds(
@@ -186,7 +220,15 @@ def drive_seeds(
         description=description,
         progress=progress,
         keep=_best_kept,
-        steps=run_steps(cued_data, uncued_data, closed_loop_steps, sequences, control_sequences),
+        steps=run_steps(
+            cued_data,
+            uncued_data,
+            closed_loop_steps,
+            sequences,
+            control_sequences,
+            loops,
+            max_closed_loop_steps,
+        ),
     )
 
 
@@ -254,6 +296,7 @@ def measured(
         "sequences": sequence_table([r.cued for r in runs]),
         "uncued_control": sequence_table([r.uncued for r in runs]),
         "steps": runs[0].cued[next(iter(runs[0].cued))]["steps"] if runs else 0,
+        "loops": _loops_asked(runs),
         "training_sequence": cued_data.metadata["sequence"],
         "config": config.to_dict(),
         "seeds": [r.seed for r in runs],
@@ -263,6 +306,16 @@ def measured(
         },
         "timings": {**timings, "per_run_mean_s": mean_timings(runs)},
     }
+
+
+def _loops_asked(runs: Sequence[RunResult]) -> int | None:
+    """The loops the closed loops were judged in (None: judged in steps)."""
+    first = next((s for r in runs for s in r.cued.values()), None)
+    return (
+        None
+        if first is None or "loop_verdict" not in first
+        else first["loop_verdict"]["loops_asked"]
+    )
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -281,6 +334,9 @@ class Options:
       config: the cued ESN's preset or TOML file.
       robot: a shipped robot's name or a robot file (None: the reference).
       seed: the tutor data's seed and the first ESN's.
+      loops: judge each closed loop in this many loops at the pace of its ESN's tutor data
+        (`loop_time.run_length`) instead of over `closed_loop_steps` (None).
+      max_closed_loop_steps: with `loops`, the longest closed loop.
     """
 
     runs: int = DEFAULT_RUNS
@@ -293,6 +349,13 @@ class Options:
     config: str = CUED_CONFIG
     robot: str | None = None
     seed: int = 0
+    loops: int | None = None
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS
+
+    def __post_init__(self) -> None:
+        if self.loops is not None:
+            check_int(self.loops, "loops", 1, 10_000)
+        check_int(self.max_closed_loop_steps, "max closed-loop steps", 1, 10_000_000)
 
 
 def run(options: Options) -> Outcome[RunResult]:
@@ -335,6 +398,8 @@ def run(options: Options) -> Outcome[RunResult]:
             control_sequences=controls,
             config=config,
             robot=options.robot,
+            loops=options.loops,
+            max_closed_loop_steps=options.max_closed_loop_steps,
         )
     )
     timings = {
@@ -369,7 +434,7 @@ def markdown(results: dict[str, Any]) -> str:
         "",
         f"Measured on {ol['measured_on']}; the paper's on the unwrapped heading.",
         "",
-        f"# Closed loop: requested sequences, {results['steps']} steps per run",
+        f"# Closed loop: requested sequences, {run_length(results)}",
         "",
         "| requested | cued ESN: accuracy | runs followed | uncued control: accuracy | "
         "runs followed | uncued: alternation |",

@@ -1,5 +1,5 @@
-"""Numbers as the reports and the commands print them: the open-loop fit line and a table
-cell."""
+"""Numbers as the reports and the commands print them: the open-loop fit line, a table
+cell, and how long the closed loops ran (in steps, or judged in loops)."""
 
 from __future__ import annotations
 
@@ -21,3 +21,24 @@ def format_value(value: float | None, digits: int = 3) -> str:
     """A number for a table (`digits` decimals), or '-' when there is none (for an accuracy:
     no decision was taken)."""
     return "-" if value is None else f"{value:.{digits}f}"
+
+
+def alternation_verdict(closed_loop: Mapping[str, Any]) -> str:
+    """What an alternating run of experiment 1 did (its results' `closed_loop`): "alternate
+    for N steps", or, judged in loops (`loops` set), "complete K alternating loops ..."."""
+    if closed_loop.get("loops") is None:
+        return f"alternate for {closed_loop['steps']} steps"
+    return (
+        f"complete {closed_loop['loops']} alternating loops (within {closed_loop['steps']} "
+        "steps, the budget at the pace of the tutor data)"
+    )
+
+
+def run_length(results: Mapping[str, Any]) -> str:
+    """How long experiment 2's closed loops ran (its results' `steps` and `loops`)."""
+    if results.get("loops") is None:
+        return f"{results['steps']} steps per run"
+    return (
+        f"judged in their first {results['loops']} decisions (the cued ESN's runs: "
+        f"{results['steps']} steps, the budget at the pace of its tutor data)"
+    )

@@ -39,7 +39,8 @@ from robotmaze.analysis.collect import DEFAULT_STEPS as DEFAULT_ANALYSIS_STEPS
 from robotmaze.analysis.lesions import LESION_DOSES
 from robotmaze.analysis.memory import MemoryOptions
 from robotmaze.analysis.report import Analysis
-from robotmaze.errors import UsageError
+from robotmaze.control import loop_time
+from robotmaze.errors import UsageError, check_int
 from robotmaze.experiments import (
     experiment1,
     experiment2,
@@ -339,6 +340,9 @@ class Options:
       memory: measure where the analysed run's memory lives (`MEMORY` of `size`); False
         skips it (no memory rows, "memory" null).
       progress: print the study's log lines.
+      loops: judge every closed loop of experiments 1 and 2 in this many loops at the pace
+        of its tutor data (`loop_time.run_length`), not over `closed_loop_steps` (None).
+      max_closed_loop_steps: with `loops`, the longest closed loop.
     """
 
     size: str = "quick"
@@ -360,6 +364,13 @@ class Options:
     compare_with: Path | None = REFERENCE_REPORT
     memory: bool = True
     progress: bool = True
+    loops: int | None = None
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS
+
+    def __post_init__(self) -> None:
+        if self.loops is not None:
+            check_int(self.loops, "loops", 1, 10_000)
+        check_int(self.max_closed_loop_steps, "max closed-loop steps", 1, 10_000_000)
 
     def study_size(self) -> StudySize:
         """`SIZES[size]` with the parts given here instead."""
@@ -414,6 +425,8 @@ def run(options: Options) -> Outcome[experiment1.RunResult]:
         "scheduler": options.scheduler,
         "robot": options.robot,
         "progress": options.progress,
+        "loops": options.loops,
+        "max_closed_loop_steps": options.max_closed_loop_steps,
     }
     memory = memory_options(options.size, datasets["uncued"]) if options.memory else None
     uncued, found, failed = _experiment1(

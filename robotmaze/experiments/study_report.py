@@ -16,7 +16,12 @@ from typing import Any
 
 from robotmaze.analysis.splitter_cells import SPLITTER_P_MAX
 from robotmaze.experiments import paper
-from robotmaze.experiments.report_text import format_value, open_loop_fit
+from robotmaze.experiments.report_text import (
+    alternation_verdict,
+    format_value,
+    open_loop_fit,
+    run_length,
+)
 from robotmaze.experiments.run_statistics import mean_of_scored
 from robotmaze.world.itinerary import RANDOM
 
@@ -119,7 +124,7 @@ def _closed_loop_uncued(e1: dict[str, Any]) -> tuple[str, str]:
     kinds = [k for k in cl["first_failure_kind"] if k]
     failures = ", ".join(f"{kinds.count(k)} {k}" for k in sorted(set(kinds))) or "none"
     return (
-        f"{cl['alternating_runs']} of {cl['runs']} run(s) alternate for {cl['steps']} steps "
+        f"{cl['alternating_runs']} of {cl['runs']} run(s) {alternation_verdict(cl)} "
         "with no collision; a decision every "
         f"{format_value(cl['median_steps_between_decisions'], 0)} steps (median)",
         f"First failures: {failures}. Our robot touches walls physically; the authors' "
@@ -186,7 +191,7 @@ def _closed_loop_cued(e2: dict[str, Any]) -> tuple[str, str]:
             if all_followed
             else "Not every sequence followed in every run"
         )
-        + f", {e2['steps']} steps per run; `{RANDOM}` is a fresh sequence per run. "
+        + f", {run_length(e2)}; `{RANDOM}` is a fresh sequence per run. "
         + "The uncued ESN, blind to the cues, does not follow them: "
         + (
             "it keeps alternating whatever is requested."
@@ -339,8 +344,8 @@ def markdown(report: dict[str, Any], reference: dict[str, Any] | None = None) ->
         "# robotmaze study: the paper's results and ours",
         "",
         f"Size `{size['name']}`: {size['uncued_runs']} uncued and {size['cued_runs']} cued "
-        f"ESNs, {size['steps']}-step tutor datasets, {size['closed_loop_steps']} closed-loop "
-        f"steps per run, seed {report['seed']}. MuJoCo physics, {_robot(report)}.",
+        f"ESNs, {size['steps']}-step tutor datasets, {_closed_loop_length(report)}, "
+        f"seed {report['seed']}. MuJoCo physics, {_robot(report)}.",
         "",
         *rows,
         "",
@@ -369,3 +374,11 @@ def markdown(report: dict[str, Any], reference: dict[str, Any] | None = None) ->
             + "."
         )
     return "\n".join(lines) + "\n"
+
+
+def _closed_loop_length(report: dict[str, Any]) -> str:
+    """The size line's closed loops: their steps, or the loops they were judged in."""
+    loops = report["experiment1"]["closed_loop"].get("loops")
+    if loops is None:
+        return f"{report['size']['closed_loop_steps']} closed-loop steps per run"
+    return f"closed loops judged in {loops} loops at the pace of the tutor data"
