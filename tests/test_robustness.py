@@ -68,6 +68,7 @@ def _summary(*, alternates=True, collisions=0, accuracy=None, off_course=0, deci
         "decisions_taken": decisions,
         "sequence_accuracy": accuracy,
         "off_course": off_course,
+        "follows": accuracy == 1.0 and collisions == 0 and off_course == 0,
     }
 
 
@@ -196,6 +197,31 @@ def test_on_the_reference_body_transfer_and_retrain_are_the_same_esn(reference_r
     assert cued["per_run"]["transfer"] == cued["per_run"]["retrain"]
     assert cued["decisions"]["transfer"] == cued["decisions"]["retrain"]
     assert set(result.logs) == {"transfer", "retrain"}
+
+
+def test_judged_in_loops_a_body_drives_the_budget_of_its_own_datas_pace(reference_run, tmp_path):
+    """With `loops` the tutor check and every closed loop last the budget of that many
+    loops at the pace of the body's tutor data, and the runs are judged in loops."""
+    from robotmaze.control import loop_time
+
+    _, models, reference = reference_run
+    (tmp_path / "tiny.toml").write_text(SMALL_ESN_TOML)
+    setup = robustness.setup_for(
+        load_config(tmp_path / "tiny.toml"), None, runs=1, steps=3_000,
+        closed_loop_steps=TUTOR_STEPS, cued_sequence="", loops=1,
+    )  # fmt: skip
+    result = robustness.run_condition(Condition(name="reference"), setup, models, reference)
+    budget = loop_time.loop_time(reference["uncued"].decision_steps).budget(1)
+    assert result.closed_loop_steps == budget == result.tutor["steps"]
+    found = result.to_dict()
+    assert found["loops"] == 1 and found["closed_loop_steps"] == budget
+    for kind in ("transfer", "retrain"):
+        (summary,) = result.summaries[kind]
+        assert summary["steps"] == budget and summary["loop_verdict"]["loops_asked"] == 1
+        assert summary["alternates"] == summary["loop_verdict"]["success"]
+    assert "every closed loop judged in 1 loops" in robustness_report.markdown(
+        {"conditions": [found]}
+    )
 
 
 def test_robustness_script_writes_every_condition(tmp_path):

@@ -86,6 +86,8 @@ OPTION_FLAGS: dict[str, dict[str, str]] = {
         "cued_sequence": "cued_sequence",
         "workers": "workers",
         "scheduler": "scheduler",
+        "loops": "loops",
+        "max_closed_loop_steps": "max_closed_loop_steps",
     },
     "training-methods": {
         "data_seeds": "data_seeds",
@@ -356,6 +358,7 @@ def _add_robustness(sub: Any) -> None:
         closed_loop_steps=ROBUSTNESS_CLOSED_LOOP_STEPS,
         runs_help="ESN seeds per condition",
     )
+    add_loop_arguments(p)
     p.add_argument("--config", default=DEFAULT_UNCUED_PRESET, help="uncued ESN preset or TOML")
     p.add_argument("--cued-config", default=CUED_PRESET)
     p.add_argument(

@@ -24,6 +24,9 @@ from robotmaze.errors import UsageError
 from robotmaze.world.trajectory import Trajectory
 
 DEFAULT_LOOPS = 18  # About the reference robot's loops in the study's 7000 closed-loop steps.
+# The reference robot's loop time in its tutor data, about [control steps]: an estimate where
+# a body's own is not known yet (a progress bar's plan).
+REFERENCE_LOOP_STEPS = 395.0
 # Loop times beyond the K asked for: room for the start and a run a little slower than
 # the tutor's.
 BUDGET_SLACK_LOOPS = 1.0

@@ -11,6 +11,11 @@ the reference robot; every value of a sweep axis on the reference robot. For eac
 The same for cued ESNs (experiment 2): trained on the reference robot's cued data (transfer)
 or on this body's (retrain), asked for one sequence (AABB by default).
 
+With `loops` every closed loop is judged in loops (`control.loop_time`): the tutor check,
+the transfer and the retrained ESNs drive the steps this body needs for that many loops at
+the pace of its own tutor data (the reference data for the reference robot), so a slow body
+is asked for as many loops as a fast one.
+
 The experiment (`engine`'s protocol): `Options`, `run` (the inputs checked, then `measure`),
 `summarize` (the results JSON: a list of conditions, keys of `ConditionResult.to_dict`), and
 from `robustness_report` the `markdown`, the sweep figure (`extra_outputs`) and
@@ -28,11 +33,17 @@ from typing import Any
 
 import numpy as np
 
-from robotmaze.control import rollout
+from robotmaze.control import loop_time, rollout
 from robotmaze.control.tutor import BraitenbergTutor
-from robotmaze.errors import UsageError
+from robotmaze.errors import UsageError, check_int
 from robotmaze.experiments import jobs, paper
-from robotmaze.experiments.closed_loop import drive, follows, training_sequence
+from robotmaze.experiments.closed_loop import (
+    drive,
+    follows,
+    follows_in_loops,
+    judged_in_loops,
+    training_sequence,
+)
 from robotmaze.experiments.engine import Outcome, completed
 from robotmaze.experiments.inputs import generate_datasets, load_model_bytes, model_bytes
 from robotmaze.experiments.robustness_report import KINDS, extra_outputs, markdown, write_recording
@@ -116,6 +127,9 @@ class Setup:
       cued_sequence: what the cued ESNs are asked for (L/R or A/B letters).
       training_sequence: the loops the tutor walls force in the cued datasets.
       seeds: the ESN seeds of each kind.
+      loops: judge every closed loop in this many loops at the pace of the body's own
+        tutor data instead of over `closed_loop_steps` (None).
+      max_closed_loop_steps: with `loops`, the longest closed loop.
     """
 
     config: EsnConfig
@@ -125,6 +139,24 @@ class Setup:
     cued_sequence: str
     training_sequence: str
     seeds: tuple[int, ...]
+    loops: int | None = None
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS
+
+    def run_length(self, data: Dataset) -> tuple[int, loop_time.LoopTime | None]:
+        """The closed loops' steps on the body that made `data`, and the pace they are
+        judged at (`loop_time.run_length`; None: judged over all their steps)."""
+        return loop_time.run_length(
+            data.decision_steps, self.closed_loop_steps, self.loops, self.max_closed_loop_steps
+        )
+
+    def planned_steps(self) -> int:
+        """The closed loops' steps before any data is made, for the progress bar: with
+        `loops`, the budget at the reference robot's pace."""
+        if self.loops is None:
+            return self.closed_loop_steps
+        steps = loop_time.REFERENCE_LOOP_STEPS
+        reference = loop_time.LoopTime(steps, first_decision_step=round(steps), loops=1)
+        return min(reference.budget(self.loops), self.max_closed_loop_steps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,8 +176,9 @@ class CuedResult:
     summaries: dict[str, list[dict[str, Any]]]
 
     def followed_runs(self, kind: str) -> int:
-        """Runs of `kind` that followed the sequence (`closed_loop.follows`)."""
-        return sum(follows(s) for s in self.summaries[kind])
+        """Runs of `kind` that followed the sequence (their "follows": `closed_loop.follows`,
+        or `follows_in_loops` when judged in loops)."""
+        return sum(s["follows"] for s in self.summaries[kind])
 
     def accuracy(self, kind: str) -> float:
         """Mean sequence accuracy over the runs of `kind` (a run without decision: 0)."""
@@ -175,6 +208,8 @@ class ConditionResult:
       summaries: per kind, each uncued seed's closed-loop summary.
       cued: the cued ESNs' results (None without them).
       logs: the first seed's rollout of each kind, for the recording.
+      loops: the loops every closed loop was judged in (None: judged in steps); the
+        uncued ESNs' `closed_loop_steps` are then the budget at this body's pace.
     """
 
     condition: Condition
@@ -186,6 +221,7 @@ class ConditionResult:
     cued: CuedResult | None
     logs: dict[str, Trajectory]
     layout: MazeLayout
+    loops: int | None = None
 
     @property
     def tutor_alternates(self) -> bool:
@@ -222,6 +258,7 @@ class ConditionResult:
             **{f"{k}_decisions": [s["decisions"] for s in per[k]] for k in KINDS},
             "runs": self.runs,
             "closed_loop_steps": self.closed_loop_steps,
+            "loops": self.loops,
             "cued_sequence_accuracy": None if self.cued is None else self.cued.to_dict(),
         }
 
@@ -261,11 +298,13 @@ def _drive_kinds(
     models: Sequence[ReferenceModel],
     own_data: Dataset,
     config: EsnConfig,
-    steps: int,
+    setup: Setup,
     sequence: str,
     on_steps: OnSteps | None = None,
 ) -> tuple[dict[str, list[dict[str, Any]]], list[float], dict[str, Trajectory]]:
-    """Each seed's transfer ESN (loaded) and retrained ESN drive this body.
+    """Each seed's transfer ESN (loaded) and retrained ESN drive this body, for the steps
+    and with the verdict of `setup.run_length` on its own data; each summary says whether
+    it followed `sequence` ("follows").
 
     Returns:
       Per kind the closed-loop summaries, the retrained ESNs' open-loop NRMSE, and the
@@ -274,6 +313,7 @@ def _drive_kinds(
     summaries: dict[str, list[dict[str, Any]]] = {kind: [] for kind in KINDS}
     nrmse, logs = [], {}
     place = {"robot": condition.robot, "perturb": condition.perturb, "sequence": sequence}
+    steps, pace = setup.run_length(own_data)
     for reference in models:
         transfer = load_model_bytes(reference.model)
         retrained, result = train(own_data, config, reference.seed, on_steps=on_steps)
@@ -286,6 +326,11 @@ def _drive_kinds(
             summary, log = drive(
                 model, start, steps, seed=reference.seed, on_steps=on_steps, **place
             )
+            if pace is None:
+                summary["follows"] = follows(summary)
+            else:
+                summary = judged_in_loops(summary, log, setup.loops, pace)
+                summary["follows"] = follows_in_loops(summary, log, setup.loops)
             summaries[kind].append(summary)
             logs.setdefault(kind, log)
     return summaries, nrmse, logs
@@ -304,23 +349,14 @@ def run_condition(
         condition.robot, tutor_walls=True, time_limit=float("inf"), perturb=condition.perturb
     )
     tutor = BraitenbergTutor(env.task.robot, CONTROL_TIMESTEP_S)
-    counter = StepProgress(
-        "tutor check", "", setup.closed_loop_steps, 0.0, progress=False, on_steps=on_steps
-    )
-    with counter:
-        checked = rollout.run(
-            env, tutor, setup.closed_loop_steps, progress=False, observer=counter.step
-        )
-    tutor_summary = rollout.summarize(env, checked)
     own_data = _own_data(condition, reference["uncued"], setup, "RL", on_steps)
+    steps, _ = setup.run_length(own_data)
+    counter = StepProgress("tutor check", "", steps, 0.0, progress=False, on_steps=on_steps)
+    with counter:
+        checked = rollout.run(env, tutor, steps, progress=False, observer=counter.step)
+    tutor_summary = rollout.summarize(env, checked)
     summaries, nrmse, logs = _drive_kinds(
-        condition,
-        models["uncued"],
-        own_data,
-        setup.config,
-        setup.closed_loop_steps,
-        "RL",
-        on_steps,
+        condition, models["uncued"], own_data, setup.config, setup, "RL", on_steps
     )
     cued = None
     if setup.cued_config is not None:
@@ -332,7 +368,7 @@ def run_condition(
             models["cued"],
             cued_data,
             setup.cued_config,
-            setup.closed_loop_steps,
+            setup,
             setup.cued_sequence,
             on_steps,
         )
@@ -343,21 +379,24 @@ def run_condition(
         tutor_data_collisions=own_data.metadata["collisions"],
         nrmse_retrained=nrmse,
         summaries=summaries,
-        closed_loop_steps=setup.closed_loop_steps,
+        closed_loop_steps=steps,
         cued=cued,
         logs=logs,
         layout=env.task.layout,
+        loops=setup.loops,
     )
 
 
 def condition_steps(condition: Condition, setup: Setup) -> int:
     """The steps `run_condition` counts: the tutor check, then per kind (uncued, and cued
     when asked) the body's own dataset (none for the reference body) and, per seed, its
-    reservoir steps and two closed loops (transfer and retrain)."""
+    reservoir steps and two closed loops (transfer and retrain); judged in loops, the closed
+    loops as planned (`Setup.planned_steps`: the bar is topped up when a condition ends)."""
     kinds = 1 + (setup.cued_config is not None)
     own = 0 if condition.is_reference else setup.steps
-    per_seed = setup.steps + len(KINDS) * setup.closed_loop_steps
-    return setup.closed_loop_steps + kinds * (own + len(setup.seeds) * per_seed)
+    closed = setup.planned_steps()
+    per_seed = setup.steps + len(KINDS) * closed
+    return closed + kinds * (own + len(setup.seeds) * per_seed)
 
 
 def measure(
@@ -441,6 +480,8 @@ def setup_for(
     steps: int,
     closed_loop_steps: int,
     cued_sequence: str,
+    loops: int | None = None,
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS,
 ) -> Setup:
     """The shared setup: seeds 0 .. runs - 1, the cued training sequence of seed 0."""
     return Setup(
@@ -451,6 +492,8 @@ def setup_for(
         cued_sequence=cued_sequence,
         training_sequence=training_sequence(DATA_SEED),
         seeds=tuple(range(runs)),
+        loops=loops,
+        max_closed_loop_steps=max_closed_loop_steps,
     )
 
 
@@ -474,6 +517,9 @@ class Options:
       cued_sequence: what the cued ESNs are asked for ("": no cued ESNs).
       workers: local worker processes, or those of an embedded Dask cluster.
       scheduler: a Dask scheduler's address ("local": an embedded one), or None.
+      loops: judge every closed loop in this many loops at the pace of the body's own
+        tutor data (`loop_time.run_length`) instead of over `closed_loop_steps` (None).
+      max_closed_loop_steps: with `loops`, the longest closed loop.
     """
 
     robots: tuple[str, ...] = dataclasses.field(default_factory=default_robots)
@@ -487,6 +533,13 @@ class Options:
     cued_sequence: str = CUED_SEQUENCE
     workers: int = 1
     scheduler: str | None = None
+    loops: int | None = None
+    max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS
+
+    def __post_init__(self) -> None:
+        if self.loops is not None:
+            check_int(self.loops, "loops", 1, 10_000)
+        check_int(self.max_closed_loop_steps, "max closed-loop steps", 1, 10_000_000)
 
 
 def run(options: Options, *, progress: bool = True) -> Outcome[ConditionResult]:
@@ -514,6 +567,8 @@ def run(options: Options, *, progress: bool = True) -> Outcome[ConditionResult]:
         steps=options.steps,
         closed_loop_steps=options.closed_loop_steps,
         cued_sequence=options.cued_sequence,
+        loops=options.loops,
+        max_closed_loop_steps=options.max_closed_loop_steps,
     )
     workers = jobs.workers_used(options.workers, options.scheduler)
     started = time.perf_counter()

@@ -59,7 +59,7 @@ def markdown(summary: dict[str, Any]) -> str:
         "# Robustness\n\n"
         + "\n".join(rows)
         + (
-            f"\n\n{conditions[0]['closed_loop_steps']} closed-loop steps per run; "
+            f"\n\n{_run_length(conditions)}; "
             "a run alternates with no repeated decision, no collision and no off-course move. "
             "Cued accuracy: the fraction of the cued ESNs' decisions that took the requested "
             "loop (mean over runs); a cued run follows when every decision does, with no "
@@ -69,6 +69,18 @@ def markdown(summary: dict[str, Any]) -> str:
             f"\nNot measured: {failed['run']}: {failed['error']}\n"
             for failed in summary.get("failed_runs", [])
         )
+    )
+
+
+def _run_length(conditions: list[dict[str, Any]]) -> str:
+    """How long the closed loops ran: steps, or judged in loops at each body's pace."""
+    loops = conditions[0].get("loops")
+    if loops is None:
+        return f"{conditions[0]['closed_loop_steps']} closed-loop steps per run"
+    return (
+        f"every closed loop judged in {loops} loops, for the steps each body needs at the pace "
+        "of its own tutor data (the tutor check too), up to "
+        f"{max(c['closed_loop_steps'] for c in conditions)} steps"
     )
 
 
