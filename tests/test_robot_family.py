@@ -253,3 +253,24 @@ def test_a_body_that_rears_up_is_drawn_again():
     tilt = robot_family.driving_tilt_deg(robot_family.make_robot(24))
     assert tilt <= robot_family.MAX_DRIVING_TILT_DEG
     assert robot_family.driving_tilt_deg(robot_family.make_robot(1)) < 1  # Level, one caster.
+
+
+def test_a_family_name_is_a_robot_every_command_takes(tmp_path, monkeypatch):
+    """`family:SEED` resolves to the generated file of that seed (written once into the
+    cache folder, under a digest of its text) and passes the contract; a bad seed is one
+    line."""
+    from robotmaze.world.robot import RobotContractError, resolve
+
+    monkeypatch.setenv(robot_family.CACHE_VARIABLE, str(tmp_path))
+    robot_family.family_path.cache_clear()
+    path = resolve("family:3")
+    assert path.parent.parent == tmp_path and path.name.startswith("family_3_")
+    assert path.read_text() == robot_family.make_robot(3)
+    assert check_robot("family:3").name == "family_3"
+    written = path.stat().st_mtime_ns
+    robot_family.family_path.cache_clear()
+    assert resolve("family:3") == path and path.stat().st_mtime_ns == written  # Not rewritten.
+    for bad in ("family:", "family:x", "family:-1"):
+        with pytest.raises(RobotContractError, match="give the body's seed"):
+            resolve(bad)
+    robot_family.family_path.cache_clear()

@@ -122,6 +122,23 @@ def test_a_conditions_counts_come_from_its_summaries():
     )
 
 
+def test_the_random_bodies_row_sums_the_generated_bodies_with_intervals():
+    """`--bodies N` adds the family's first N bodies after the robots, and the table sums
+    them in one row, each count with its Wilson interval."""
+    found = robustness.conditions(["compact.xml"], ["mass=1.5"], "", bodies=2)
+    assert [c.name for c in found] == ["compact", "family:0", "family:1", "reference mass=1.5"]
+    assert found[1].robot == "family:0" and not found[1].is_reference
+    rows = []
+    for seed, collisions in ((0, 0), (1, 1)):
+        row = _result(tutor_collisions=collisions).to_dict()
+        rows.append({**row, "condition": f"family:{seed}", "robot": f"family:{seed}"})
+    table = robustness_report.markdown({"conditions": rows})
+    # Tutor 1 of 2 bodies; transfer 1 + 1 of 4 runs, retrain 2 + 2 of 4; cued followed 1 + 1.
+    assert "| random bodies (2) | 1/2 [0.09, 0.91] | 0.0200 | 2/4 [0.15, 0.85] | " in table
+    assert "| 4/4 [0.51, 1.00] | 10 / 0 | 0.50 / 0.75 (AABB) | 2/4 [0.15, 0.85] / 0/4" in table
+    assert "the 2 generated bodies family:0 to family:1" in table
+
+
 @pytest.mark.parametrize("sweep", ["sensor_noise=abc", "sensor_noise=0,,0.1", "foo"])
 def test_a_sweep_value_that_is_not_a_number_is_a_usage_error(sweep):
     with pytest.raises(UsageError, match="is not a number"):
@@ -233,6 +250,10 @@ def test_robustness_script_writes_every_condition(tmp_path):
             str(ROOT / "scripts" / "robustness.py"),
             "--robots",
             str(ROOT / "models" / "robots" / "compact.xml"),
+            "--bodies",
+            "1",
+            "--first-body",
+            "1",  # Body 0 is slow: no decision in the test's short datasets.
             "--perturb",
             "mass=1.5",
             "--sweep",
@@ -261,8 +282,15 @@ def test_robustness_script_writes_every_condition(tmp_path):
     assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "results" / "robustness.json").read_text())
     names = [c["condition"] for c in report["conditions"]]
-    assert names == ["compact", "reference mass=1.5", "sensor_noise=0", "sensor_noise=0.05"]
+    assert names == [
+        "compact",
+        "family:1",
+        "reference mass=1.5",
+        "sensor_noise=0",
+        "sensor_noise=0.05",
+    ]
     assert [c["sweep"] for c in report["conditions"]] == [
+        None,
         None,
         None,
         ["sensor_noise", 0.0],
@@ -274,12 +302,14 @@ def test_robustness_script_writes_every_condition(tmp_path):
         cued = condition["cued_sequence_accuracy"]
         assert cued["sequence"] == "AABB" and len(cued["per_run"]["retrain"]) == 1
     markdown = (tmp_path / "results" / "robustness.md").read_text()
-    assert markdown.startswith("# Robustness") and markdown.count("\n| ") == 1 + len(names)
+    # The header's rule, a row per condition and the random bodies' row.
+    assert markdown.startswith("# Robustness") and markdown.count("\n| ") == 2 + len(names)
+    assert "| random bodies (1) |" in markdown
     assert (tmp_path / "results" / "robustness_sweep.png").stat().st_size > 1000
     paths = set(
         RrdReader(tmp_path / "recordings" / "robustness.rrd").store().schema().entity_paths()
     )
-    assert {"/conditions/c0/transfer/maze/robot", "/conditions/c3/retrain/maze/robot"} <= paths
+    assert {"/conditions/c0/transfer/maze/robot", "/conditions/c4/retrain/maze/robot"} <= paths
 
 
 def test_bad_input_is_one_line_and_status_2(tmp_path):

@@ -17,6 +17,12 @@ from robotmaze.errors import argparse_type, check_nonnegative, check_seed
 from robotmaze.experiments import dask_backend
 from robotmaze.recording import live_flags
 
+# What a robot argument may be (`world.robot.resolve`).
+ROBOT_HELP = (
+    "a shipped robot's name (reference, compact, heavy), family:SEED for a generated body "
+    "(`robotmaze make-robot`), or an MJCF path"
+)
+
 _argument = argparse_type
 
 
@@ -66,7 +72,7 @@ def npz_path(text: str) -> Path:
 
 def add_world_arguments(p: argparse.ArgumentParser) -> None:
     """The robot, the tutor walls' sequence, perturbations and the progress bar."""
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--robot", help=f"{ROBOT_HELP} (default: reference)")
     p.add_argument(
         "--sequence",
         default="RL",
@@ -130,7 +136,7 @@ def add_scheduler_argument(p: argparse.ArgumentParser) -> None:
 def add_esn_arguments(p: argparse.ArgumentParser, *, config: str, config_help: str) -> None:
     """The ESN config, the robot and the seed of the data and of the first ESN."""
     p.add_argument("--config", default=config, help=config_help)
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--robot", help=f"{ROBOT_HELP} (default: reference)")
     p.add_argument("--seed", type=seed, default=0, help="data seed and first ESN seed")
 
 

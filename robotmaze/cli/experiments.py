@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from robotmaze.cli.arguments import (
+    ROBOT_HELP,
     add_esn_arguments,
     add_loop_arguments,
     add_output_arguments,
@@ -76,6 +77,8 @@ OPTION_FLAGS: dict[str, dict[str, str]] = {
     },
     "robustness": {
         "robots": "robots",
+        "bodies": "bodies",
+        "first_body": "first_body",
         "perturb": "perturb",
         "sweep": "sweep",
         "runs": "runs",
@@ -350,6 +353,19 @@ def _add_robustness(sub: Any) -> None:
 
     robots = [str(path) for path in shipped_robots().values()]
     p.add_argument("--robots", nargs="*", default=robots)
+    p.add_argument(
+        "--bodies",
+        type=non_negative_int,
+        default=0,
+        help="also N bodies of the generated family (family:SEED from --first-body on), each "
+        "a condition, together the table's 'random bodies' row (best with --loops 18)",
+    )
+    p.add_argument(
+        "--first-body",
+        type=seed,
+        default=0,
+        help="the family seed of the first of --bodies (default: 0)",
+    )
     p.add_argument("--perturb", nargs="*", default=list(ROBUSTNESS_PERTURBATIONS))
     p.add_argument("--sweep", default=ROBUSTNESS_SWEEP)
     add_run_arguments(
@@ -401,7 +417,7 @@ def _add_training_methods(sub: Any) -> None:
         default=TRAINING_LONG_STEPS,
         help="closed-loop steps per run (the longer length scored)",
     )
-    p.add_argument("--robot", help="a shipped robot's name or a robot file")
+    p.add_argument("--robot", help=ROBOT_HELP)
     p.add_argument("--perturb", help='perturbations, e.g. "sensor_noise=0.02"')
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes")
     p.add_argument("--scheduler", help='a Dask scheduler address, or "local"')
@@ -432,7 +448,7 @@ def _add_study(sub: Any) -> None:
     p.add_argument("--seed", type=seed, default=0, help="decides every random choice")
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2)")
     add_scheduler_argument(p)
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--robot", help=f"{ROBOT_HELP} (default: reference)")
     p.add_argument(
         "--out", default=str(OUTPUT_DIR / "study.json"), help="report JSON (and .md beside)"
     )

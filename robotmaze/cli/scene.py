@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from robotmaze.cli import signals_held
 from robotmaze.cli.arguments import (
+    ROBOT_HELP,
     add_controller_arguments,
     add_tutor_arguments,
     add_world_arguments,
@@ -175,7 +176,7 @@ def _add_export_scene(sub: Any) -> None:
         "export-scene",
         help="write the maze with a robot as one standalone MJCF file (for mujoco.viewer)",
     )
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--robot", help=f"{ROBOT_HELP} (default: reference)")
     p.add_argument("--out", default="scene.xml", help="the .xml file to write (default scene.xml)")
     p.set_defaults(func=_cmd_export_scene)
 

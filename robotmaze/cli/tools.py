@@ -15,6 +15,7 @@ from typing import Any
 
 from robotmaze.cli import defaults, signals_held
 from robotmaze.cli.arguments import (
+    ROBOT_HELP,
     add_controller_arguments,
     add_tutor_arguments,
     add_world_arguments,
@@ -402,7 +403,7 @@ def _add_analyse(sub: Any) -> None:
     live_flags.add_args(p, save_help="also write a Rerun recording here")
     p.add_argument("--out", default="runs/analysis.json", help="results JSON path")
     p.add_argument("--figures", help="folder for the PNG figures (default: --out's folder)")
-    p.add_argument("--robot", help="robot name or MJCF path (default: reference)")
+    p.add_argument("--robot", help=f"{ROBOT_HELP} (default: reference)")
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     memory = p.add_argument_group(
@@ -468,7 +469,7 @@ def _fractions(text: str) -> tuple[float, ...]:
 
 def _add_check_robot(sub: Any) -> None:
     p = sub.add_parser("check-robot", help="check a robot file against the robot contract")
-    p.add_argument("robot", help="robot name or MJCF path")
+    p.add_argument("robot", help=ROBOT_HELP)
     p.add_argument("--json", action="store_true", help="print the findings as JSON")
     p.set_defaults(func=_cmd_check_robot)
 

@@ -55,6 +55,7 @@ from robotmaze.reservoir.config import DEFAULT_UNCUED_PRESET, EsnConfig, load_co
 from robotmaze.world import variations
 from robotmaze.world.itinerary import parse_sequence
 from robotmaze.world.maze import MazeLayout
+from robotmaze.world.model_files import FAMILY_PREFIX
 from robotmaze.world.robot import check_robot, shipped_robots
 from robotmaze.world.task import CONTROL_TIMESTEP_S, load
 from robotmaze.world.trajectory import Trajectory
@@ -87,10 +88,19 @@ class Condition:
         return self.robot is None and self.perturb is None
 
 
-def conditions(robots: Sequence[str], perturbs: Sequence[str], sweep: str) -> list[Condition]:
-    """The robots unperturbed, then each perturbation, then each value of the sweep
+def conditions(
+    robots: Sequence[str],
+    perturbs: Sequence[str],
+    sweep: str,
+    bodies: int = 0,
+    first_body: int = 0,
+) -> list[Condition]:
+    """The robots unperturbed, then `bodies` bodies of the generated family from seed
+    `first_body` on (`family:SEED`), then each perturbation, then each value of the sweep
     ("axis=v1,v2,..."; empty for none)."""
     found = [Condition(name=Path(r).stem, robot=r) for r in robots]
+    seeds = range(first_body, first_body + bodies)
+    found += [Condition(name=f"{FAMILY_PREFIX}{s}", robot=f"{FAMILY_PREFIX}{s}") for s in seeds]
     found += [Condition(name=f"reference {spec}", perturb=spec) for spec in perturbs]
     if sweep:
         axis, _, values = sweep.partition("=")
@@ -508,6 +518,9 @@ class Options:
 
     Attributes:
       robots: robot files, each a condition unperturbed (default: every shipped robot).
+      bodies: this many bodies of the generated family (`family:SEED`), each a condition
+        unperturbed, and together the table's "random bodies" row.
+      first_body: the family seed of the first of them.
       perturb: perturbation specs, each a condition on the reference robot.
       sweep: "axis=v1,v2,...", one condition per value ("": none).
       runs: ESN seeds per condition and kind.
@@ -523,6 +536,8 @@ class Options:
     """
 
     robots: tuple[str, ...] = dataclasses.field(default_factory=default_robots)
+    bodies: int = 0
+    first_body: int = 0
     perturb: tuple[str, ...] = DEFAULT_PERTURBATIONS
     sweep: str = DEFAULT_SWEEP
     runs: int = DEFAULT_RUNS
@@ -540,6 +555,8 @@ class Options:
         if self.loops is not None:
             check_int(self.loops, "loops", 1, 10_000)
         check_int(self.max_closed_loop_steps, "max closed-loop steps", 1, 10_000_000)
+        check_int(self.bodies, "bodies", 0, 10_000)
+        check_int(self.first_body, "first body", 0, 2**32 - 1)
 
 
 def run(options: Options, *, progress: bool = True) -> Outcome[ConditionResult]:
@@ -557,7 +574,9 @@ def run(options: Options, *, progress: bool = True) -> Outcome[ConditionResult]:
     cued = load_config(options.cued_config) if options.cued_sequence else None
     if options.cued_sequence:
         parse_sequence(options.cued_sequence)
-    chosen = conditions(robots, perturb, sweep)
+    chosen = conditions(robots, perturb, sweep, options.bodies, options.first_body)
+    for condition in chosen[len(robots) : len(robots) + options.bodies]:
+        check_robot(condition.robot)  # Generated here once, before the workers read it.
     for condition in chosen:
         variations.parse(condition.perturb)
     setup = setup_for(

@@ -12,9 +12,11 @@ from typing import TYPE_CHECKING, Any
 
 from matplotlib.figure import Figure
 
+from robotmaze.experiments.run_statistics import wilson_interval
 from robotmaze.files import atomic_path
 from robotmaze.recording import rollout_log as recording
 from robotmaze.recording.streams import Live
+from robotmaze.world.model_files import FAMILY_PREFIX
 from robotmaze.world.task import load
 
 if TYPE_CHECKING:  # robustness imports this module: its types only for the annotations.
@@ -55,9 +57,13 @@ def markdown(summary: dict[str, Any]) -> str:
             f"{r['retrain_alternating_runs']}/{r['runs']} | "
             f"{collisions[0]} / {collisions[1]} | " + _cued_cells(r)
         )
+    bodies = [r for r in conditions if str(r["robot"]).startswith(FAMILY_PREFIX)]
+    if bodies:
+        rows.append(random_bodies_row(bodies))
     return (
         "# Robustness\n\n"
         + "\n".join(rows)
+        + (f"\n\n{random_bodies_note(bodies)}" if bodies else "")
         + (
             f"\n\n{_run_length(conditions)}; "
             "a run alternates with no repeated decision, no collision and no off-course move. "
@@ -69,6 +75,46 @@ def markdown(summary: dict[str, Any]) -> str:
             f"\nNot measured: {failed['run']}: {failed['error']}\n"
             for failed in summary.get("failed_runs", [])
         )
+    )
+
+
+def _rate(successes: int, runs: int) -> str:
+    low, high = wilson_interval(successes, runs)
+    return f"{successes}/{runs} [{low:.2f}, {high:.2f}]"
+
+
+def random_bodies_row(bodies: list[dict[str, Any]]) -> str:
+    """The table's "random bodies" row: the generated bodies' conditions (`--bodies`)
+    summed, each count with its Wilson 95% interval."""
+    runs = sum(r["runs"] for r in bodies)
+    tutor = sum(r["tutor_alternates"] for r in bodies)
+    nrmse = sum(r["open_loop_nrmse_retrained"] for r in bodies) / len(bodies)
+    alternating = [sum(r[f"{kind}_alternating_runs"] for r in bodies) for kind in KINDS]
+    collisions = [sum(sum(r[f"{kind}_collisions"]) for r in bodies) for kind in KINDS]
+    cued = [r["cued_sequence_accuracy"] for r in bodies]
+    if all(c is not None for c in cued):
+        followed = [sum(c["followed_runs"][kind] for c in cued) for kind in KINDS]
+        accuracy = [sum(c[kind] for c in cued) / len(cued) for kind in KINDS]
+        cued_cells = (
+            f"{accuracy[0]:.2f} / {accuracy[1]:.2f} ({cued[0]['sequence']}) | "
+            f"{_rate(followed[0], runs)} / {_rate(followed[1], runs)} |"
+        )
+    else:
+        cued_cells = "- | - |"
+    return (
+        f"| random bodies ({len(bodies)}) | {_rate(tutor, len(bodies))} | {nrmse:.4f} | "
+        f"{_rate(alternating[0], runs)} | {_rate(alternating[1], runs)} | "
+        f"{collisions[0]} / {collisions[1]} | " + cued_cells
+    )
+
+
+def random_bodies_note(bodies: list[dict[str, Any]]) -> str:
+    """What the "random bodies" row sums."""
+    first, last = bodies[0]["robot"], bodies[-1]["robot"]
+    return (
+        f"Random bodies: the {len(bodies)} generated bodies {first} to {last} (`robotmaze "
+        "make-robot`, the default ranges) summed, tutor over bodies, the ESNs over bodies x "
+        "seeds; [low, high]: Wilson 95% interval."
     )
 
 

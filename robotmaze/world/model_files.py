@@ -20,6 +20,8 @@ def _models_dir() -> Path:
 
 
 MODELS_DIR = _models_dir()
+# A robot argument naming a body of the generated family (`world.robot_family`): "family:7".
+FAMILY_PREFIX = "family:"
 ROBOTS_DIR = MODELS_DIR / "robots"
 
 

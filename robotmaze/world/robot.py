@@ -31,6 +31,7 @@ from dm_control import mjcf
 
 from robotmaze.errors import UsageError, abbreviate, first_line
 from robotmaze.world.geometry import rotation_matrix
+from robotmaze.world.model_files import FAMILY_PREFIX
 from robotmaze.world.model_files import MODELS_DIR as MODELS_DIR
 from robotmaze.world.model_files import ROBOTS_DIR as ROBOTS_DIR
 from robotmaze.world.model_files import shipped_robots as shipped_robots
@@ -66,7 +67,8 @@ class RobotContractError(UsageError):
 
 
 def resolve(robot: str | os.PathLike | None) -> Path:
-    """Turns a robot argument (None, a shipped robot's name, or a path) into a file path.
+    """Turns a robot argument (None, a shipped robot's name, `family:SEED` for a body of
+    the generated family, or a path) into a file path.
 
     Raises:
       RobotContractError: when the name is unknown or the file does not exist.
@@ -76,6 +78,10 @@ def resolve(robot: str | os.PathLike | None) -> Path:
     shipped = shipped_robots()
     if isinstance(robot, str) and robot in shipped:
         return shipped[robot]
+    if isinstance(robot, str) and robot.startswith(FAMILY_PREFIX):
+        from robotmaze.world import robot_family  # It compiles robots with this module.
+
+        return robot_family.family_path(robot)
     path = Path(robot)
     names = ", ".join(shipped)
     try:

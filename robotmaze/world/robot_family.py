@@ -29,13 +29,20 @@ mistake a user's file can make; the robot still drives, slower).
 
 `read_traits(path)` reads the same traits back from any compiled robot file (a shipped one
 too), and `outside(traits, ranges)` names those a robot has outside the ranges.
+
+Every command that takes a robot takes a body of the family by name too: `family:SEED` is
+the family's robot `SEED` in the default ranges (`family_path`: generated on first use into
+a cache folder, so a worker process, here or on a cluster's machine, makes the same file).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import math
 import os
+import tempfile
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -47,7 +54,12 @@ from dm_control import mjcf
 
 from robotmaze.errors import UsageError, check_seed, first_line
 from robotmaze.files import atomic_path
+from robotmaze.world.model_files import FAMILY_PREFIX
 from robotmaze.world.robot import CHASSIS, WHEEL_ACTUATORS, RobotContractError, check_robot
+
+# Where `family_path` writes the generated files: $ROBOTMAZE_CACHE, else the system's
+# temporary folder.
+CACHE_VARIABLE = "ROBOTMAZE_CACHE"
 
 # The contract's speed requirement (models/robots/README.md): the paper's 2 cm per 50 ms
 # step forward plus a turn, reached within the wheel actuators' ctrlrange.
@@ -768,3 +780,44 @@ def outside(traits: Mapping[str, Any], ranges: Ranges | None = None) -> list[str
     }
     problems += [f"{name} {traits[name]} has probability 0" for name, p in odds.items() if p <= 0]
     return problems
+
+
+def is_family_name(robot: object) -> bool:
+    """Whether a robot argument names a body of the family (`family:SEED`)."""
+    return isinstance(robot, str) and robot.startswith(FAMILY_PREFIX)
+
+
+def family_seed(name: str) -> int:
+    """The seed of a `family:SEED` robot name.
+
+    Raises:
+      RobotContractError: when SEED is not a whole number >= 0.
+    """
+    text = name[len(FAMILY_PREFIX) :]
+    if not text.isdigit():
+        raise RobotContractError(
+            f"robot {name!r}: after {FAMILY_PREFIX!r} give the body's seed, a whole number "
+            f">= 0 (e.g. {FAMILY_PREFIX}7)"
+        )
+    return check_seed(int(text))
+
+
+@functools.cache
+def family_path(name: str) -> Path:
+    """The robot file of `family:SEED` (the default ranges): written on first use to
+    `CACHE_VARIABLE`'s folder (or the system's temporary one) under a name holding a
+    digest of its text, so that a changed generator never reads an old file, and
+    checked against the contract as it is written (`write_robot`).
+
+    Raises:
+      RobotContractError: on a bad name.
+    """
+    seed = family_seed(name)
+    xml = make_robot(seed)
+    digest = hashlib.sha256(xml.encode()).hexdigest()[:12]
+    folder = Path(os.environ.get(CACHE_VARIABLE) or tempfile.gettempdir()) / "robotmaze-family"
+    path = folder / f"family_{seed}_{digest}.xml"
+    if not path.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        write_robot(seed, None, path)
+    return path
