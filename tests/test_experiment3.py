@@ -197,3 +197,12 @@ def test_a_run_drives_the_single_mode_controls_under_the_same_schedule(tmp_path)
     assert set(control) == {*experiment3.CONTROL_KEYS, "decisions", "marks"}
     assert len(control["marks"]) == len(control["decisions"])
     assert run.timings["controls_s"] > 0
+    # Without the state analysis the same closed loop is driven, and no states are read.
+    plain = experiment3.run_seed(
+        mixed, 1, 0, config=cued, steps=1500, test_modes="cued:1,alternate:1",
+        analyse_states=False,
+    )  # fmt: skip
+    assert plain.closed_loop["decisions_taken"] == run.closed_loop["decisions_taken"]
+    assert plain.score == run.score
+    assert plain.state_analysis is None and plain.state_view is None
+    assert plain.to_dict()["mode_states"] is None

@@ -45,6 +45,7 @@ OPTION_FLAGS: dict[str, str] = {
     "sequences": "sequences",
     "short_modes": "short_modes",
     "figures": "figures",
+    "states": "states",
 }
 # The harder tasks' sequences and short spec the help suggests (`experiment3.HARDER_SEQUENCES`
 # and `SHORT_MODES`; a test checks).
@@ -158,6 +159,13 @@ def _add_experiment3(sub: Any) -> None:
         type=Path,
         metavar="DIR",
         help=f"write the best run's PCA by mode x next decision there ({FIGURE_NAME})",
+    )
+    p.add_argument(
+        "--states",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="analyse every run's reservoir states: mode and decision decoding, PCA, loops "
+        "after a switch (default: on; --no-states: faster, no 'mode_states')",
     )
     _add_outputs(p, COMMAND)
     p.set_defaults(func=_cmd_experiment3)

@@ -247,9 +247,12 @@ def run_seed(
     controls: Sequence[tuple[str, Dataset, EsnConfig]] = (),
     harder: Sequence[tuple[str, str]] = (),
     on_steps: OnSteps | None = None,
+    analyse_states: bool = True,
 ) -> RunResult:
     """Trains the ESN of `seed` on `data` and lets it drive `steps` steps under the test
-    schedule of `seed`, its states analysed (`analysis.mode_states`); then again from where
+    schedule of `seed`, its states analysed (`analysis.mode_states`; not with
+    `analyse_states` False, which saves the (steps, units) state array and the decoding's
+    cross-validation, and leaves "mode_states" None); then again from where
     training ended for each harder task (cued sequence, spec); and each control (name, its
     tutor data, its config) the same way as the first. `on_steps` is told the reservoir and
     closed-loop steps (`run_steps` of them)."""
@@ -259,12 +262,12 @@ def run_seed(
     start = result["extra"]["closed_loop_start"]
     schedule = test_schedule(test_modes, seed, steps)
     checkpoint = model.checkpoint()
-    states = np.zeros((steps, model.config.units))
+    states = np.zeros((steps, model.config.units)) if analyse_states else None
     summary, scored, log = drive_modes(
         model, start, schedule, steps, robot=robot, seed=seed, on_steps=on_steps, states=states
     )
     driven = time.perf_counter()
-    view = _mode_states(states, log, summary, scored)
+    view = _mode_states(states, log, summary, scored) if states is not None else None
     del states
     analysed = time.perf_counter()
     tasks = []
@@ -401,6 +404,8 @@ class Options:
         e.g. `SHORT_MODES`), or None.
       figures: a folder for the best run's mode-states figure
         (`analysis.mode_states.FIGURE_NAME`), or None for none.
+      states: analyse every run's reservoir states (`analysis.mode_states`); False skips
+        it (faster and lighter: no "mode_states" per run, none pooled, no figure).
     """
 
     runs: int = DEFAULT_RUNS
@@ -418,6 +423,7 @@ class Options:
     sequences: tuple[str, ...] = ()
     short_modes: str | None = None
     figures: str | None = None
+    states: bool = True
 
 
 def run(options: Options) -> Outcome[RunResult]:
@@ -462,6 +468,7 @@ def run(options: Options) -> Outcome[RunResult]:
         robot=options.robot,
         keep=True,
         harder=harder,
+        analyse_states=options.states,
     )
     found, failed = completed(
         lambda: jobs.run_jobs(
@@ -790,7 +797,12 @@ def _mode_states_lines(pooled: dict[str, Any]) -> list[str]:
     """The report's section on where the mode lives (`_pooled_mode_states`)."""
     lines = ["## Where the mode lives", ""]
     if not pooled["runs_analysed"]:
-        return [*lines, "No run was analysed (none took a decision with stable physics).", ""]
+        return [
+            *lines,
+            "No run's states were analysed (`--no-states`, or no run took a decision with "
+            "stable physics).",
+            "",
+        ]
     lines += [
         f"Over {pooled['runs_analysed']} runs, SVM accuracy on loops never trained on "
         f"({pooled['split']}), from the reservoir states and from the inputs (8 sensors, "
