@@ -46,7 +46,7 @@ def make_classifier(name: str) -> ClassifierMixin:
     raise UsageError(f"classifier must be one of {', '.join(CLASSIFIERS)}, got {name!r}")
 
 
-def _folds(groups: np.ndarray, labels: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+def loop_folds(groups: np.ndarray, labels: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """(train, held-out) sample indices of `GroupKFold` over the loops `groups` (`CV_FOLDS`
     splits, one per loop if fewer), each training fold checked to hold both decisions.
 
@@ -99,7 +99,7 @@ def decode(
     groups = np.asarray(groups)
     make_classifier(classifier)
     predicted = cross_val_predict(
-        make_classifier(classifier), features, labels, cv=_folds(groups, labels)
+        make_classifier(classifier), features, labels, cv=loop_folds(groups, labels)
     )
     return float(accuracy_score(labels, predicted))
 
@@ -185,7 +185,7 @@ def time_resolved(
     make_classifier(classifier)
     groups = labels.loop_index[samples]
     predictions = np.full(steps, "", dtype="<U1")
-    for train, test in _folds(groups, targets):
+    for train, test in loop_folds(groups, targets):
         model = make_classifier(classifier).fit(features[samples[train]], targets[train])
         rows = np.isin(labels.loop_index, np.unique(groups[test]))
         predictions[rows] = model.predict(features[rows])

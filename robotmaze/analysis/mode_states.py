@@ -47,12 +47,13 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from sklearn.decomposition import PCA
 from sklearn.metrics import silhouette_score
-from sklearn.model_selection import GroupKFold, cross_val_predict
+from sklearn.model_selection import cross_val_predict
 
-from robotmaze.analysis.decoding import CV_FOLDS, make_classifier
+from robotmaze.analysis.decoding import loop_folds, make_classifier
 from robotmaze.analysis.figures import FIGURE_DPI
 from robotmaze.analysis.labels import DECISIONS, StepLabels, check_features
 from robotmaze.analysis.pca import PCA_COMPONENTS, PCA_SEED, PROJECTION_DIMS
+from robotmaze.errors import UsageError
 from robotmaze.files import atomic_path
 from robotmaze.world.modes import ALTERNATE, CUED, MODE_LETTERS, MODE_NAMES
 from robotmaze.world.trajectory import Trajectory
@@ -112,18 +113,13 @@ def step_modes(labels: StepLabels, modes: str) -> tuple[np.ndarray, np.ndarray]:
 def cross_validated(
     features: np.ndarray, labels: np.ndarray, groups: np.ndarray
 ) -> tuple[float | None, str]:
-    """The SVM's accuracy on loops it never saw (`GroupKFold` over `groups`, `CV_FOLDS`
-    splits or one per loop if fewer) and ""; or None and why it cannot be measured (fewer
-    than two loops, or a training fold holding one label only)."""
-    unique = np.unique(groups)
-    if unique.size < 2:
-        return None, f"samples from {unique.size} loop(s): needs 2"
-    folds = list(
-        GroupKFold(n_splits=min(CV_FOLDS, unique.size)).split(features, labels, groups=groups)
-    )
-    for train, _ in folds:
-        if np.unique(labels[train]).size < 2:
-            return None, f"a training fold holds only {labels[train][0]!r} samples"
+    """The SVM's accuracy on loops it never saw (`decoding.loop_folds`: `GroupKFold` over
+    `groups`, as the decoding of the next decision splits) and ""; or None and why it
+    cannot be measured (fewer than two loops, or a training fold holding one label only)."""
+    try:
+        folds = loop_folds(groups, labels)
+    except UsageError as error:
+        return None, str(error)
     predicted = cross_val_predict(make_classifier(CLASSIFIER), features, labels, cv=folds)
     return float(np.mean(predicted == labels)), ""
 
