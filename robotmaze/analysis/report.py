@@ -8,7 +8,7 @@ without re-running it; `experiments.analysis_pipeline.run_analysis` makes it.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +16,9 @@ from robotmaze.analysis.decoding import TimeResolved
 from robotmaze.analysis.labels import StepLabels
 from robotmaze.world.maze import MazeLayout
 from robotmaze.world.trajectory import Trajectory
+
+if TYPE_CHECKING:  # The memory module loads the reservoir: its type only, for the field.
+    from robotmaze.analysis.memory import MemoryRecord
 
 # The paper's decoding accuracies (figures 4-5): the next decision from reservoir states
 # and from the 8 sensors.
@@ -39,6 +42,9 @@ class Analysis:
       stem_traces: with the memory measured, the strongest splitter cells' activity over
         the stem by trajectory (`analysis.memory.stem_traces`), and `traced_cells` those
         cells; None and [] otherwise.
+      memory_record: with the memory measured, the arrays its recording shows
+        (`analysis.memory.record`: a splitter cell's activity, a transplant run); None
+        otherwise.
     """
 
     results: dict[str, Any]
@@ -50,6 +56,7 @@ class Analysis:
     model: Any = None
     stem_traces: dict[str, np.ndarray] | None = None
     traced_cells: list[int] = dataclasses.field(default_factory=list)
+    memory_record: MemoryRecord | None = None
 
 
 def markdown(results: dict[str, Any]) -> str:

@@ -14,7 +14,6 @@ lives, by splitter cells, lesions, state transplants and the body's own signal
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import tempfile
 import time
@@ -29,7 +28,6 @@ from robotmaze.analysis.labels import OneDecisionOnlyError, step_labels
 from robotmaze.analysis.memory import (
     FIGURE_CELLS,
     MemoryOptions,
-    MemoryRecord,
     measure,
     record,
     stem_traces,
@@ -49,7 +47,6 @@ from robotmaze.reservoir.network import Esn
 __all__ = [
     "DEFAULT_STEPS",
     "Analysis",
-    "MemoryAnalysis",
     "MemoryOptions",
     "analyse",
     "lesion_dataset",
@@ -119,7 +116,7 @@ def analyse(
         timings["figures_s"] = time.perf_counter() - tick
     if rrd is not None or (live is not None and live.enabled):
         tick = time.perf_counter()
-        write_recording(rrd, found, live=live, memory=memory_record(found))
+        write_recording(rrd, found, live=live, memory=found.memory_record)
         timings["recording_s"] = time.perf_counter() - tick
     timings["total_s"] += sum(timings.get(k, 0.0) for k in ("figures_s", "recording_s"))
     if out is not None:
@@ -173,22 +170,6 @@ class UnanalysableError(UsageError):
         return results
 
 
-@dataclasses.dataclass
-class MemoryAnalysis(Analysis):
-    """An `Analysis` whose memory was measured, with what its recording shows of it.
-
-    Attributes:
-      memory_record: the arrays behind the memory results (`analysis.memory.record`).
-    """
-
-    memory_record: MemoryRecord | None = None
-
-
-def memory_record(found: Analysis) -> MemoryRecord | None:
-    """The `MemoryRecord` of `found` (None when its memory was not measured)."""
-    return found.memory_record if isinstance(found, MemoryAnalysis) else None
-
-
 def run_analysis(
     model_path: str | os.PathLike,
     *,
@@ -201,7 +182,7 @@ def run_analysis(
     """The closed loop of a model file and the analysis of its reservoir (see `analyse`).
 
     Returns:
-      An `Analysis` (a `MemoryAnalysis` with `memory`) whose results hold: "pca"
+      An `Analysis` (with `memory`, its `memory_record` too) whose results hold: "pca"
       {"explained_variance", "separability"}, "decoding" {"svm_states", "knn_states",
       "svm_sensors", "knn_sensors", "samples", "decodable_after_steps" (the SVM on
       states), "stem_path", "time_resolved" per classifier, the split used}, the run's
@@ -272,7 +253,7 @@ def run_analysis(
     mj_model = env.physics.model.ptr  # for the recording's 3D scene
     if memory is None:
         return Analysis(results, trajectory, labels, pca_result, resolved, layout, mj_model)
-    return MemoryAnalysis(
+    return Analysis(
         results,
         trajectory,
         labels,
@@ -369,5 +350,5 @@ def outputs(
     (`engine.publish`): the figures, the results JSON (listing them) and the recording."""
     writers = figure_outputs(found, figures_dir)
     writers[out] = lambda path: write_result(path, found.results)
-    writers[rrd] = lambda path: write_recording(path, found, memory=memory_record(found))
+    writers[rrd] = lambda path: write_recording(path, found, memory=found.memory_record)
     return writers
