@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from robotmaze.control import rollout
-from robotmaze.errors import UsageError
+from robotmaze.errors import UsageError, check_int
 from robotmaze.world.trajectory import Trajectory
 
 DEFAULT_LOOPS = 18  # About the reference robot's loops in the study's 7000 closed-loop steps.
@@ -75,6 +75,18 @@ def loop_time(decision_steps: Sequence[int] | np.ndarray) -> LoopTime:
     if np.any(intervals <= 0):
         raise UsageError("decision steps must increase")
     return LoopTime(float(np.median(intervals)), int(steps[0]), len(intervals))
+
+
+def check_run_length(loops: int | None, max_steps: int) -> None:
+    """Checks the options of a judging in loops: `loops` None (judged in steps) or in
+    [1, 10,000], `max_steps` in [1, `rollout.MAX_STEPS`].
+
+    Raises:
+      UsageError: naming the option out of range.
+    """
+    if loops is not None:
+        check_int(loops, "loops", 1, 10_000)
+    check_int(max_steps, "max closed-loop steps", 1, rollout.MAX_STEPS)
 
 
 def run_length(

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from robotmaze.control import loop_time
-from robotmaze.errors import UsageError, check_int
+from robotmaze.errors import UsageError
 from robotmaze.experiments import analysis_pipeline, jobs, paper
 from robotmaze.experiments.closed_loop import drive_recorded, follow, judged_in_loops
 from robotmaze.experiments.engine import Outcome, Writer, completed
@@ -370,9 +370,7 @@ class Options:
     max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS
 
     def __post_init__(self) -> None:
-        if self.loops is not None:
-            check_int(self.loops, "loops", 1, 10_000)
-        check_int(self.max_closed_loop_steps, "max closed-loop steps", 1, 10_000_000)
+        loop_time.check_run_length(self.loops, self.max_closed_loop_steps)
 
 
 def run(options: Options) -> Outcome[RunResult]:

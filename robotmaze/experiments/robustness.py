@@ -552,9 +552,7 @@ class Options:
     max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS
 
     def __post_init__(self) -> None:
-        if self.loops is not None:
-            check_int(self.loops, "loops", 1, 10_000)
-        check_int(self.max_closed_loop_steps, "max closed-loop steps", 1, 10_000_000)
+        loop_time.check_run_length(self.loops, self.max_closed_loop_steps)
         check_int(self.bodies, "bodies", 0, 10_000)
         check_int(self.first_body, "first body", 0, 2**32 - 1)
 

@@ -40,7 +40,7 @@ from robotmaze.analysis.lesions import LESION_DOSES
 from robotmaze.analysis.memory import MemoryOptions
 from robotmaze.analysis.report import Analysis
 from robotmaze.control import loop_time
-from robotmaze.errors import UsageError, check_int
+from robotmaze.errors import UsageError
 from robotmaze.experiments import (
     experiment1,
     experiment2,
@@ -368,9 +368,7 @@ class Options:
     max_closed_loop_steps: int = loop_time.MAX_CLOSED_LOOP_STEPS
 
     def __post_init__(self) -> None:
-        if self.loops is not None:
-            check_int(self.loops, "loops", 1, 10_000)
-        check_int(self.max_closed_loop_steps, "max closed-loop steps", 1, 10_000_000)
+        loop_time.check_run_length(self.loops, self.max_closed_loop_steps)
 
     def study_size(self) -> StudySize:
         """`SIZES[size]` with the parts given here instead."""
