@@ -203,3 +203,20 @@ def test_a_figure_folder_that_is_a_file_is_refused_before_any_work(tmp_path, arg
     assert result.returncode == 2 and clash in result.stderr, result.stderr
     assert result.stderr.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE"]
+
+
+def test_a_rollouts_description_puts_its_numbers_first():
+    """The description panel is small: the run's numbers (the console's two lines) come
+    right under the title, before the text about the views and the table of every key."""
+    from robotmaze.cli import tools
+
+    summary = {"controller": "tutor", "robot": "reference", "steps": 3000, "collisions": 0,
+               "decisions": "RLRLRLR", "decisions_taken": "RLRLRLRL", "requested": "RLRLRLRL",
+               "sequence_accuracy": 1.0, "decision_steps": [1, 2]}  # fmt: skip
+    text = tools._describe(summary)
+    lines = [line for line in text.splitlines() if line]
+    assert lines[0] == "# robotmaze rollout: tutor on reference"
+    assert lines[1].startswith("3,000 steps, 0 collisions, 8 decisions: RLRLRLRL")
+    assert lines[2].startswith("requested RLRLRLRL: 8 of 8 decisions as requested")
+    assert lines[3].startswith("The robot drives") and "| steps | 3000 |" in text
+    assert "decision_steps" not in text

@@ -114,9 +114,16 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 
 
 def _describe(summary: dict) -> str:
+    """The recording's description: the run's numbers first (`rollout_lines`, what the
+    console printed), so that they show in the small panel without scrolling, then what the
+    views show and every summary key."""
+    from robotmaze.control.console import rollout_lines
+
     rows = "\n".join(f"| {k} | {v} |" for k, v in summary.items() if k != "decision_steps")
+    numbers = "\n\n".join(rollout_lines(summary).splitlines())
     return (
         f"# robotmaze rollout: {summary['controller']} on {summary['robot']}\n\n"
+        f"{numbers}\n\n"
         "The robot drives the figure-eight maze (MuJoCo physics). Left: the map with the "
         "robot, its 8 rangefinder rays and the tutor walls while they are on, and beside it "
         "the same in 3D (the MuJoCo bodies, wheels turning); right: the "
