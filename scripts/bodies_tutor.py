@@ -23,11 +23,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from scipy.stats import binomtest
-
 from robotmaze.control import loop_time, rollout
 from robotmaze.control.tutor import BraitenbergTutor
 from robotmaze.errors import UsageError
+from robotmaze.experiments.run_statistics import wilson_interval
 from robotmaze.files import check_outputs, write_report, write_result
 from robotmaze.world import robot_family
 from robotmaze.world.task import load
@@ -86,12 +85,6 @@ def judge_body(
     }
 
 
-def wilson(successes: int, n: int) -> tuple[float, float]:
-    """The Wilson score 95% interval of a success rate."""
-    interval = binomtest(successes, n).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(interval.low), float(interval.high)
-
-
 def markdown(results: dict[str, Any]) -> str:
     """The report: the rate, then one row per body."""
     low, high = results["wilson_95"]
@@ -106,7 +99,8 @@ def markdown(results: dict[str, Any]) -> str:
             f"{t['chassis_shape']} {t['chassis_half_size_m']:.3f} | {t['wheel_radius_m']:.4f} | "
             f"{t['track_width_m']:.3f} | {t['total_mass_kg']:.2f} | {t['caster_layout']}"
             f"{' dragging' if t['dragging_casters'] else ''} | {t['sensor_height_m']:.3f} | "
-            f"{t['kv']:.2f} | {t['force_range_n_m']:.2f} | {t['ctrlrange_rad_s']:.1f} |"
+            f"{t['kv']:.2f} | {t['force_range_n_m']:.2f} | {t['ctrlrange_rad_s']:.1f} | "
+            f"{t['side_cutoff_m']:.3f} |"
         )
     return (
         f"# The tutor on {results['n']} generated bodies\n\n"
@@ -122,8 +116,8 @@ def markdown(results: dict[str, Any]) -> str:
         f"{results['rate']:.2f}, Wilson 95% interval [{low:.3f}, {high:.3f}].**\n\n"
         "| seed | success | loops | alternated | collisions | steps/loop | first failure | "
         "chassis [m] | wheel radius [m] | track [m] | mass [kg] | casters | sensor height "
-        "[m] | kv | force [N m] | ctrlrange [rad/s] |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "[m] | kv | force [N m] | ctrlrange [rad/s] | side cut-off [m] |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
         + "\n".join(rows)
         + "\n"
     )
@@ -164,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         "n": len(bodies),
         "successes": successes,
         "rate": successes / len(bodies),
-        "wilson_95": list(wilson(successes, len(bodies))),
+        "wilson_95": list(wilson_interval(successes, len(bodies))),
         "loops": args.loops,
         "probe_steps": PROBE_STEPS,
         "max_steps": args.max_steps,
