@@ -207,7 +207,7 @@ def test_a_slow_body_gets_a_larger_budget():
     pace, slow_pace = loop_time.loop_time(reference), loop_time.loop_time(slow)
     assert 350 < pace.loop_steps < 450  # About 395 steps a loop on the reference robot.
     assert slow_pace.loop_steps > 1.4 * pace.loop_steps
-    assert loop_time.step_budget(slow) > loop_time.step_budget(reference)
+    assert slow_pace.budget() > pace.budget()
     assert pace.budget(18) == pytest.approx(pace.first_decision_step + 19 * pace.loop_steps, abs=1)
     verdict = loop_time.judge(log, loops=2)
     assert verdict.success and verdict.loops_completed >= 2 and verdict.end_step < log.steps

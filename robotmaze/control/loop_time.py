@@ -108,11 +108,6 @@ def run_length(
     return min(pace.budget(loops), max_steps), pace
 
 
-def step_budget(decision_steps: Sequence[int] | np.ndarray, loops: int = DEFAULT_LOOPS) -> int:
-    """The control steps a run on this body needs for `loops` loops (`LoopTime.budget`)."""
-    return loop_time(decision_steps).budget(loops)
-
-
 @dataclasses.dataclass(frozen=True)
 class LoopVerdict:
     """What a run did within its first `loops_asked` loops.
