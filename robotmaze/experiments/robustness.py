@@ -565,17 +565,16 @@ def run(options: Options, *, progress: bool = True) -> Outcome[ConditionResult]:
       UsageError: on a robot file that breaks the contract, a bad config, sequence,
         perturbation or sweep (before any work).
     """
-    robots, perturb, sweep = options.robots, options.perturb, options.sweep
-    for path in robots:
-        check_robot(path)
     uncued = load_config(options.config)
     cued = load_config(options.cued_config) if options.cued_sequence else None
     if options.cued_sequence:
         parse_sequence(options.cued_sequence)
-    chosen = conditions(robots, perturb, sweep, options.bodies, options.first_body)
-    for condition in chosen[len(robots) : len(robots) + options.bodies]:
-        check_robot(condition.robot)  # Generated here once, before the workers read it.
+    chosen = conditions(
+        options.robots, options.perturb, options.sweep, options.bodies, options.first_body
+    )
     for condition in chosen:
+        if condition.robot is not None:  # A generated body is written here, once.
+            check_robot(condition.robot)
         variations.parse(condition.perturb)
     setup = setup_for(
         uncued,
